@@ -95,7 +95,8 @@ def _sample_shape(category: str, fixed: dict[str, float], rng: np.random.Generat
 
 def _geometry_problems(outline: Outline) -> list[str]:
     """What makes an outline unfit to sew: a self-crossing silhouette, a kink inside a curve, or
-    a corner sharper than MIN_CORNER_DEG (a convex spike or a narrow notch)."""
+    a convex corner sharper than MIN_CORNER_DEG. (A narrow notch, such as the crotch of long
+    trousers, is fine: the gap lies outside the cloth.)"""
     for lay in (FRONT, BACK):
         if not shapely.Polygon(outline.polygon(lay)).is_valid:
             return ["the outline crosses itself (e.g. a sleeve over the body)"]
@@ -109,10 +110,10 @@ def _geometry_problems(outline: Outline) -> list[str]:
             ahead = outline.curves[nxt].points[1] - corner
             cross = ahead[0] * back[1] - ahead[1] * back[0]
             inner = np.degrees(np.arctan2(cross, ahead @ back)) % 360.0  # ccw, ahead to back
-            if not MIN_CORNER_DEG <= inner <= 360.0 - MIN_CORNER_DEG:
+            if inner < MIN_CORNER_DEG:
                 return [
-                    f"the corner between {name!r} and {nxt!r} is {inner:.0f} degrees inside, "
-                    f"outside [{MIN_CORNER_DEG:.0f}, {360 - MIN_CORNER_DEG:.0f}]"
+                    f"the corner between {name!r} and {nxt!r} is {inner:.0f} degrees, "
+                    f"below {MIN_CORNER_DEG:.0f}"
                 ]
     return []
 
