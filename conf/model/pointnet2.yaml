@@ -1,0 +1,2 @@
+# PointNet++ backbone (ugm.models); its values arrive with the learning issue.
+{}

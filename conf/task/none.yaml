@@ -1,0 +1,2 @@
+# Downstream task for evaluation (ugm.tasks plugins); none during training.
+name: null

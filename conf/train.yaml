@@ -1,0 +1,28 @@
+# ugm-train: the whole pipeline for one garment category.
+#   ugm-train category=tops                 # or: make train CATEGORY=tops
+#   ugm-train category=dress experiment=smoke
+# Stages: garments -> self-play data (simulator) -> correspondence training -> evaluation.
+# Each stage caches its output by its config, so a rerun resumes where the last one stopped.
+defaults:
+  - paths: default
+  - category: tops
+  - data: selfplay
+  - sim: default
+  - model: pointnet2
+  - phase: default
+  - trainer: default
+  - logger: offline
+  - task: none
+  - experiment: null
+  - _self_
+
+seed: 0
+
+hydra:
+  run:
+    dir: ${paths.output_dir}/train/${category.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${paths.output_dir}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,2 @@
+# Lightning Trainer settings; they arrive with the learning issue.
+{}
