@@ -114,7 +114,7 @@ def test_save_load_round_trip(tmp_path):
 
 
 def test_load_errors(tmp_path):
-    with pytest.raises(FileNotFoundError, match="missing.npz"):
+    with pytest.raises(FileNotFoundError, match=r"missing\.npz"):
         Garment.load(tmp_path / "missing.npz")
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(ValueError, match="not a garment file"):
@@ -165,7 +165,7 @@ def test_skeleton_is_ordered_and_covers(tiny_garments):
         assert np.all((0 <= g.skeleton) & (g.skeleton < len(g.vertices)))
         half = len(g.skeleton) // 2
         on_front = (g.layer[g.skeleton[:half]] == 1) | g.on_seam[g.skeleton[:half]]
-        on_back = (g.layer[g.skeleton[half:]] == 0)
+        on_back = g.layer[g.skeleton[half:]] == 0
         assert on_front.all() and on_back.all()
     full = [g for g in tiny_garments if g.shape.get("sleeve_length", 1.0) > 0]
     tpl = np.stack([g.template[g.skeleton, :2] for g in full])  # (G, K, 2)
@@ -175,18 +175,48 @@ def test_skeleton_is_ordered_and_covers(tiny_garments):
 
 def test_parts_and_keypoint_names():
     required = {
-        "tops": ["left_shoulder", "right_shoulder", "left_sleeve_end", "right_sleeve_end",
-                 "left_armpit", "right_armpit", "left_hem_corner", "right_hem_corner",
-                 "neck_front_center", "neck_back_center"],
-        "dress": ["left_shoulder", "right_shoulder", "left_sleeve_end", "right_sleeve_end",
-                  "left_armpit", "right_armpit", "left_hem_corner", "right_hem_corner",
-                  "neck_front_center", "neck_back_center", "skirt_hem_center"],
-        "trousers": ["left_waist_corner", "right_waist_corner", "crotch", "left_leg_outer_hem",
-                     "right_leg_outer_hem", "left_leg_inner_hem", "right_leg_inner_hem"],
+        "tops": [
+            "left_shoulder",
+            "right_shoulder",
+            "left_sleeve_end",
+            "right_sleeve_end",
+            "left_armpit",
+            "right_armpit",
+            "left_hem_corner",
+            "right_hem_corner",
+            "neck_front_center",
+            "neck_back_center",
+        ],
+        "dress": [
+            "left_shoulder",
+            "right_shoulder",
+            "left_sleeve_end",
+            "right_sleeve_end",
+            "left_armpit",
+            "right_armpit",
+            "left_hem_corner",
+            "right_hem_corner",
+            "neck_front_center",
+            "neck_back_center",
+            "skirt_hem_center",
+        ],
+        "trousers": [
+            "left_waist_corner",
+            "right_waist_corner",
+            "crotch",
+            "left_leg_outer_hem",
+            "right_leg_outer_hem",
+            "left_leg_inner_hem",
+            "right_leg_inner_hem",
+        ],
     }
     for category, names in required.items():
-        g = make_garment(category, seed=2, resolution="tiny", **(
-            {} if category == "trousers" else {"sleeve_length": 0.5}))
+        g = make_garment(
+            category,
+            seed=2,
+            resolution="tiny",
+            **({} if category == "trousers" else {"sleeve_length": 0.5}),
+        )
         assert set(names) <= set(g.keypoints)
         # the garment's own left lies at +x (front up, neck or waist towards +y)
         left = [n for n in names if n.startswith("left_")]
@@ -230,8 +260,11 @@ def test_errors_name_the_input():
     with pytest.raises(ValueError, match="resolution"):
         make_garment("tops", seed=0, resolution=5.0)
     with pytest.raises(ValueError, match="shoulder_width must exceed neck_width"):
-        make_garment("tops", seed=0, **{
-            name: p.low for name, p in shape_params("tops").items()
-        } | {"neck_width": 0.26, "shoulder_width": 0.26})
+        make_garment(
+            "tops",
+            seed=0,
+            **{name: p.low for name, p in shape_params("tops").items()}
+            | {"neck_width": 0.26, "shoulder_width": 0.26},
+        )
     with pytest.raises(ValueError, match="nan"):
         make_garment("dress", seed=0, skirt_length=float("nan"))

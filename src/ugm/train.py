@@ -34,8 +34,11 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         resolution=cfg.category.resolution,
         layer_gap=cfg.category.layer_gap,
     )
-    log.info("garment set: %s (%s)", garment_set.directory,
-             ", ".join(f"{k} {len(v)}" for k, v in garment_set.splits.items()))
+    log.info(
+        "garment set: %s (%s)",
+        garment_set.directory,
+        ", ".join(f"{k} {len(v)}" for k, v in garment_set.splits.items()),
+    )
     preview = draw_grid(garment_set.load("train")[:9], run_dir / "garments.png")
     log.info("garment picture: %s", preview)
     return {"garment_set": str(garment_set.directory), "garments_png": str(preview)}

@@ -1,6 +1,6 @@
 """``ugm-garments``: draw a grid of procedural garments, coloured by template coordinates.
 
-    ugm-garments --category tops -n 16 --out garments.png
+ugm-garments --category tops -n 16 --out garments.png
 """
 
 from __future__ import annotations
@@ -42,11 +42,17 @@ def draw_grid(garments: list[Garment], out: str | Path, *, labels: bool = True) 
             x, y, _ = g.vertices[vid]
             ax.plot(x, y, "o", ms=4, mfc="white", mec="black", mew=0.8)
             if labels:
-                ax.annotate(name.replace("_", " "), (x, y), fontsize=5.5, xytext=(3, 3),
-                            textcoords="offset points")
+                ax.annotate(
+                    name.replace("_", " "),
+                    (x, y),
+                    fontsize=5.5,
+                    xytext=(3, 3),
+                    textcoords="offset points",
+                )
         style = ", ".join(
-            f"{k}={v:.2f}" for k, v in g.shape.items() if k in ("sleeve_length", "leg_length",
-                                                                  "skirt_length", "body_length")
+            f"{k}={v:.2f}"
+            for k, v in g.shape.items()
+            if k in ("sleeve_length", "leg_length", "skirt_length", "body_length")
         )
         ax.set_title(f"{g.category} seed {g.seed}: {len(g.vertices)} verts\n{style}", fontsize=8)
         ax.set_aspect("equal")
@@ -66,8 +72,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--category", choices=CATEGORIES, default="tops")
     parser.add_argument("-n", type=int, default=16, help="how many garments (seeds start..)")
     parser.add_argument("--start", type=int, default=0, help="first seed")
-    parser.add_argument("--resolution", default="default",
-                        help=f"one of {list(RESOLUTIONS)} or an edge length in metres")
+    parser.add_argument(
+        "--resolution",
+        default="default",
+        help=f"one of {list(RESOLUTIONS)} or an edge length in metres",
+    )
     parser.add_argument("--out", default="garments.png", help="PNG file to write")
     parser.add_argument("--no-labels", action="store_true", help="mark keypoints, no names")
     args = parser.parse_args(argv)

@@ -226,9 +226,9 @@ def _skeleton_targets(ref: Garment) -> np.ndarray:
         chosen.append(int(np.argmax(dist)))
         dist = np.minimum(dist, np.linalg.norm(xy - xy[chosen[-1]], axis=1))
     pts = xy[chosen]
-    return np.concatenate(
-        [np.c_[pts, np.ones(len(pts))], np.c_[pts, -np.ones(len(pts))]]
-    ).astype(np.float32)
+    return np.concatenate([np.c_[pts, np.ones(len(pts))], np.c_[pts, -np.ones(len(pts))]]).astype(
+        np.float32
+    )
 
 
 @functools.cache

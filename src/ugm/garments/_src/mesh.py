@@ -180,8 +180,9 @@ def _chords(triangles: np.ndarray, loop: np.ndarray) -> set[tuple[int, int]]:
         loop: (R,) global ids of the rim vertices, in loop order.
     """
     n_rim = len(loop)
-    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
-                                    triangles[:, [2, 0]]]), axis=1)
+    edges = np.sort(
+        np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1
+    )
     a, b = edges[:, 0], edges[:, 1]
     keep = (b < n_rim) & (b - a != 1) & ~((a == 0) & (b == n_rim - 1))
     return {tuple(sorted((int(loop[i]), int(loop[j])))) for i, j in edges[keep]}

@@ -149,7 +149,9 @@ def smooth_path(points, *, n: int = 64) -> np.ndarray:
     return np.concatenate(out)
 
 
-def resample(curve: Curve, spacing: float, *, min_intervals: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def resample(
+    curve: Curve, spacing: float, *, min_intervals: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """Uniform arc-length samples of a curve, both ends included.
 
     Returns:

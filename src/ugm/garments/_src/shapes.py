@@ -71,8 +71,14 @@ PARAMS: dict[str, dict[str, ShapeParam]] = {
         *_UPPER,
         ("body_length", 0.48, 0.85, "from the neck side point down to the hem"),
         ("hem_flare", -0.03, 0.10, "hem corner's outward offset from the armpit, per side"),
-        ("sleeve_length", 0.06, 0.70, "along the sleeve top from shoulder tip to cuff; "
-         "0 is sleeveless (tank)", True, 0.2),
+        (
+            "sleeve_length",
+            0.06,
+            0.70,
+            "along the sleeve top from shoulder tip to cuff; 0 is sleeveless (tank)",
+            True,
+            0.2,
+        ),
     ),
     "dress": _params(
         *_UPPER,
@@ -81,8 +87,14 @@ PARAMS: dict[str, dict[str, ShapeParam]] = {
         ("skirt_length", 0.30, 0.85, "from the waist down to the hem at the side"),
         ("skirt_flare", 0.02, 0.26, "hem corner's outward offset from the waist, per side"),
         ("hem_drop", 0.0, 0.06, "how much lower the hem centre hangs than its corners"),
-        ("sleeve_length", 0.06, 0.62, "along the sleeve top from shoulder tip to cuff; "
-         "0 is sleeveless", True, 0.35),
+        (
+            "sleeve_length",
+            0.06,
+            0.62,
+            "along the sleeve top from shoulder tip to cuff; 0 is sleeveless",
+            True,
+            0.35,
+        ),
     ),
     "trousers": _params(
         ("waist_width", 0.28, 0.50, "flat width of the waistband"),
@@ -127,46 +139,74 @@ def _sleeve_fits(s: dict[str, float]) -> bool:
 
 
 _UPPER_RULES: list[Rule] = [
-    ("shoulder_width must exceed neck_width by at least 0.08 (two 4 cm shoulder seams)",
-     lambda s: s["shoulder_width"] >= s["neck_width"] + 0.08),
-    ("shoulder_width may exceed chest_width by at most 0.12 (dropped shoulders)",
-     lambda s: s["shoulder_width"] <= s["chest_width"] + 0.12),
-    ("a sleeveless garment needs shoulder_width <= chest_width - 0.04 (room for the armhole)",
-     lambda s: s["sleeve_length"] > 0.0 or s["shoulder_width"] <= s["chest_width"] - 0.04),
-    ("neck_depth_front must be at least neck_depth_back",
-     lambda s: s["neck_depth_front"] >= s["neck_depth_back"]),
+    (
+        "shoulder_width must exceed neck_width by at least 0.08 (two 4 cm shoulder seams)",
+        lambda s: s["shoulder_width"] >= s["neck_width"] + 0.08,
+    ),
+    (
+        "shoulder_width may exceed chest_width by at most 0.12 (dropped shoulders)",
+        lambda s: s["shoulder_width"] <= s["chest_width"] + 0.12,
+    ),
+    (
+        "a sleeveless garment needs shoulder_width <= chest_width - 0.04 (room for the armhole)",
+        lambda s: s["sleeve_length"] > 0.0 or s["shoulder_width"] <= s["chest_width"] - 0.04,
+    ),
+    (
+        "neck_depth_front must be at least neck_depth_back",
+        lambda s: s["neck_depth_front"] >= s["neck_depth_back"],
+    ),
     ("cuff_width must be at most 0.95 x the sleeve root (shoulder tip to armpit)", _sleeve_fits),
-    ("the sleeve underside (armpit to cuff) must be at least 0.06 long",
-     lambda s: s["sleeve_length"] == 0.0 or np.linalg.norm(_underside(s)) >= 0.06),
-    ("the sleeve must be at least 0.07 wide where it meets the body (armpit to sleeve top)",
-     lambda s: s["sleeve_length"] == 0.0 or _root_width(s) >= 0.07),
-    ("the sleeve must stick out: its cuff bottom at least 0.03 outside the armpit",
-     lambda s: s["sleeve_length"] == 0.0 or _underside(s)[0] >= 0.03),
+    (
+        "the sleeve underside (armpit to cuff) must be at least 0.06 long",
+        lambda s: s["sleeve_length"] == 0.0 or np.linalg.norm(_underside(s)) >= 0.06,
+    ),
+    (
+        "the sleeve must be at least 0.07 wide where it meets the body (armpit to sleeve top)",
+        lambda s: s["sleeve_length"] == 0.0 or _root_width(s) >= 0.07,
+    ),
+    (
+        "the sleeve must stick out: its cuff bottom at least 0.03 outside the armpit",
+        lambda s: s["sleeve_length"] == 0.0 or _underside(s)[0] >= 0.03,
+    ),
 ]
 
 RULES: dict[str, list[Rule]] = {
     "tops": [
         *_UPPER_RULES,
-        ("neck_depth_front must leave 0.2 of body_length below the neckline",
-         lambda s: s["neck_depth_front"] <= s["body_length"] - 0.2),
-        ("the armpit must lie at least 0.15 above the hem",
-         lambda s: s["shoulder_drop"] + s["armhole_depth"] <= s["body_length"] - 0.15),
+        (
+            "neck_depth_front must leave 0.2 of body_length below the neckline",
+            lambda s: s["neck_depth_front"] <= s["body_length"] - 0.2,
+        ),
+        (
+            "the armpit must lie at least 0.15 above the hem",
+            lambda s: s["shoulder_drop"] + s["armhole_depth"] <= s["body_length"] - 0.15,
+        ),
     ],
     "dress": [
         *_UPPER_RULES,
         ("waist_width must be at most chest_width", lambda s: s["waist_width"] <= s["chest_width"]),
-        ("the armpit must lie at least 0.06 above the waist",
-         lambda s: s["shoulder_drop"] + s["armhole_depth"] <= s["bodice_length"] - 0.06),
-        ("neck_depth_front must leave 0.08 of bodice_length below the neckline",
-         lambda s: s["neck_depth_front"] <= s["bodice_length"] - 0.08),
+        (
+            "the armpit must lie at least 0.06 above the waist",
+            lambda s: s["shoulder_drop"] + s["armhole_depth"] <= s["bodice_length"] - 0.06,
+        ),
+        (
+            "neck_depth_front must leave 0.08 of bodice_length below the neckline",
+            lambda s: s["neck_depth_front"] <= s["bodice_length"] - 0.08,
+        ),
     ],
     "trousers": [
-        ("rise must exceed hip_depth by at least 0.05",
-         lambda s: s["rise"] >= s["hip_depth"] + 0.05),
-        ("hem_width must leave a 1.5 cm gap between the legs at the hem",
-         lambda s: _inner_hem_x(s) >= 0.015),
-        ("hem_width may exceed the thigh width by at most 0.06",
-         lambda s: s["hem_width"] <= _thigh_width(s) + 0.06),
+        (
+            "rise must exceed hip_depth by at least 0.05",
+            lambda s: s["rise"] >= s["hip_depth"] + 0.05,
+        ),
+        (
+            "hem_width must leave a 1.5 cm gap between the legs at the hem",
+            lambda s: _inner_hem_x(s) >= 0.015,
+        ),
+        (
+            "hem_width may exceed the thigh width by at most 0.06",
+            lambda s: s["hem_width"] <= _thigh_width(s) + 0.06,
+        ),
     ],
 }
 
@@ -177,8 +217,10 @@ def _thigh_width(s: dict[str, float]) -> float:
 
 def _inner_hem_x(s: dict[str, float]) -> float:
     centre = _thigh_width(s) / 2
-    return centre + s["leg_length"] * np.sin(s["leg_splay"]) - s["hem_width"] / 2 * np.cos(
-        s["leg_splay"]
+    return (
+        centre
+        + s["leg_length"] * np.sin(s["leg_splay"])
+        - s["hem_width"] / 2 * np.cos(s["leg_splay"])
     )
 
 

@@ -1,0 +1,43 @@
+# ugm: every target sets itself up first, so a fresh clone needs nothing typed beforehand.
+#   make train CATEGORY=tops [ARGS='experiment=smoke ...']
+#   make test
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+CATEGORY ?= tops
+ARGS ?=
+STAMP := $(VENV)/.ugm-setup
+
+.PHONY: setup test test-all lint format train garments clean
+
+setup: $(STAMP)
+
+# Without a GPU, take the CPU build of torch first, so pip never fetches a multi-GB CUDA one.
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	if ! command -v nvidia-smi >/dev/null 2>&1; then $(BIN)/pip install 'torch==2.13.*'; fi
+	$(BIN)/pip install -e '.[test]'
+	touch $(STAMP)
+
+test: setup  ## the fast tier (what CI runs)
+	$(BIN)/python -m pytest
+
+test-all: setup  ## every test, the slow ones too
+	$(BIN)/python -m pytest -m ''
+
+lint: setup
+	$(BIN)/ruff check src tests plugins
+	$(BIN)/ruff format --check src tests plugins
+
+format: setup
+	$(BIN)/ruff check --fix src tests plugins
+	$(BIN)/ruff format src tests plugins
+
+train: setup
+	$(BIN)/ugm-train category=$(CATEGORY) $(ARGS)
+
+garments: setup  ## a picture of 16 garments of CATEGORY
+	$(BIN)/ugm-garments --category $(CATEGORY) -n 16 --out outputs/garments-$(CATEGORY).png
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache
