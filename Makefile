@@ -8,7 +8,7 @@ CATEGORY ?= tops
 ARGS ?=
 STAMP := $(VENV)/.ugm-setup
 
-.PHONY: setup test test-all lint format train garments clean
+.PHONY: setup test test-all lint format train garments clean bench-garments
 
 setup: $(STAMP)
 
@@ -41,3 +41,6 @@ garments: setup  ## a picture of 16 garments of CATEGORY
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
+
+bench-garments: setup  ## ms per procedural garment, per category and resolution
+	$(BIN)/python -m ugm.garments.bench

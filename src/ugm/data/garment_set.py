@@ -1,0 +1,86 @@
+"""The garment set of one category, split by seed into train, val and test, cached on disk.
+
+Layout: ``<root>/<category>-<resolution>-gap<layer_gap>/<seed>.npz`` plus ``set.json``. Seeds of
+the train split come first, then val, then test, so held-out garments stay the same when the
+training set grows. Files are written atomically and existing ones are kept, so an interrupted
+run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from ugm.garments import Garment, make_garment
+
+SPLITS = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class GarmentSet:
+    """Paths of a category's garments, by split."""
+
+    category: str
+    directory: Path
+    splits: dict[str, list[Path]]
+
+    def load(self, split: str) -> list[Garment]:
+        if split not in self.splits:
+            raise ValueError(f"unknown split {split!r}: valid are {list(self.splits)}")
+        return [Garment.load(path) for path in self.splits[split]]
+
+
+def make_garment_set(
+    category: str,
+    counts: dict[str, int],
+    *,
+    root: str | os.PathLike,
+    resolution: str | float = "default",
+    layer_gap: float = 0.008,
+    progress: bool = True,
+) -> GarmentSet:
+    """Makes (or finds) the garments of each split under ``root``.
+
+    Args:
+        category: garment category.
+        counts: number of garments per split, keys from ``SPLITS``.
+        root: cache directory; one sub-directory per garment configuration.
+        resolution, layer_gap: as for ``make_garment``.
+        progress: show a progress bar.
+    """
+    unknown = set(counts) - set(SPLITS)
+    if unknown:
+        raise ValueError(f"unknown split(s) {sorted(unknown)}: valid are {list(SPLITS)}")
+    for split, n in counts.items():
+        if not isinstance(n, int) or n < 0:
+            raise ValueError(f"garment count for split {split!r} must be an int >= 0, got {n!r}")
+    directory = Path(root) / f"{category}-{resolution}-gap{layer_gap:g}"
+    directory.mkdir(parents=True, exist_ok=True)
+    seeds, start = {}, 0
+    for split in SPLITS:
+        seeds[split] = list(range(start, start + counts.get(split, 0)))
+        start += counts.get(split, 0)
+    todo = [s for split in SPLITS for s in seeds[split] if not _path(directory, s).exists()]
+    for seed in tqdm(todo, desc=f"garments {category}", unit="garment", disable=not progress):
+        make_garment(category, seed=seed, resolution=resolution, layer_gap=layer_gap).save(
+            _path(directory, seed)
+        )
+    _write_json(directory / "set.json", {"category": category, "seeds": seeds})
+    splits = {split: [_path(directory, s) for s in seeds[split]] for split in SPLITS}
+    return GarmentSet(category, directory, splits)
+
+
+def _path(directory: Path, seed: int) -> Path:
+    return directory / f"{seed:06d}.npz"
+
+
+def _write_json(path: Path, obj) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as f:
+        json.dump(obj, f, indent=1)
+    os.replace(tmp, path)
