@@ -174,32 +174,21 @@ def test_skeleton_is_ordered_and_covers(tiny_garments):
 
 
 def test_parts_and_keypoint_names():
+    upper = [
+        "left_shoulder",
+        "right_shoulder",
+        "left_sleeve_end",
+        "right_sleeve_end",
+        "left_armpit",
+        "right_armpit",
+        "left_hem_corner",
+        "right_hem_corner",
+        "neck_front_center",
+        "neck_back_center",
+    ]
     required = {
-        "tops": [
-            "left_shoulder",
-            "right_shoulder",
-            "left_sleeve_end",
-            "right_sleeve_end",
-            "left_armpit",
-            "right_armpit",
-            "left_hem_corner",
-            "right_hem_corner",
-            "neck_front_center",
-            "neck_back_center",
-        ],
-        "dress": [
-            "left_shoulder",
-            "right_shoulder",
-            "left_sleeve_end",
-            "right_sleeve_end",
-            "left_armpit",
-            "right_armpit",
-            "left_hem_corner",
-            "right_hem_corner",
-            "neck_front_center",
-            "neck_back_center",
-            "skirt_hem_center",
-        ],
+        "tops": upper,
+        "dress": [*upper, "skirt_hem_center"],
         "trousers": [
             "left_waist_corner",
             "right_waist_corner",
