@@ -1,0 +1,155 @@
+"""Simulator settings (``conf/sim/``): cloth material, contact, grippers, rack, camera.
+
+Lengths, speeds and times are metres and seconds. The Newton VBD material and contact
+coefficients are the solver's own numbers at its working scale of centimetres (``scale`` internal
+units per metre), the scale Newton's cloth examples are tuned at; they are passed through as is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from ugm.sim.camera import CameraConfig
+
+__all__ = ["ClothConfig", "GripperConfig", "RackConfig", "SimConfig"]
+
+
+@dataclass(frozen=True)
+class ClothConfig:
+    """Cloth material and contact (Newton VBD coefficients at centimetre scale).
+
+    Attributes:
+        density: mass per area of one layer, Newton VBD units (kg/cm^2 as the examples use).
+        stretch_ke, shear_ka, stretch_kd: membrane stiffness, area stiffness and damping.
+        bend_ke, bend_kd: bending stiffness and damping.
+        particle_radius: particle radius for table and rack contact, m.
+        self_contact: VBD vertex-triangle and edge-edge self-contact on.
+        self_contact_margin: self-contact interaction distance, m (below the layer gap).
+        self_contact_gap: extra self-contact detection distance, m.
+        contact_ke, contact_kd, friction: cloth-table, cloth-rack and self-contact response.
+    """
+
+    density: float = 0.02
+    stretch_ke: float = 1.0e4
+    shear_ka: float = 1.0e4
+    stretch_kd: float = 1.5e-2
+    bend_ke: float = 5.0
+    bend_kd: float = 0.5
+    particle_radius: float = 0.004
+    self_contact: bool = True
+    self_contact_margin: float = 0.003
+    self_contact_gap: float = 0.002
+    contact_ke: float = 1.0e4
+    contact_kd: float = 10.0
+    friction: float = 0.5
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """Kinematic grippers.
+
+    Attributes:
+        grasp_radius: particles this close (horizontally) to a pick point are attached, m.
+        grasp_depth: of those, the ones within this depth below the topmost are attached, m.
+        pick_tolerance: a pick point farther than this from every particle is invalid, m.
+        speed: gripper travel speed, m/s.
+        lift_height: how high pick-and-place lifts above the higher of pick and place, m.
+    """
+
+    grasp_radius: float = 0.025
+    grasp_depth: float = 0.012
+    pick_tolerance: float = 0.04
+    speed: float = 0.6
+    lift_height: float = 0.12
+
+
+@dataclass(frozen=True)
+class RackConfig:
+    """A hanging rack: a vertical post and a horizontal rod, both capsules.
+
+    Attributes:
+        rod_height: height of the rod's axis above the table, m.
+        rod_y: y of the rod's axis, m (the rod runs along x, centred on x = 0).
+        rod_length: m. rod_radius: m. post_radius: m.
+    """
+
+    rod_height: float = 1.1
+    rod_y: float = 0.45
+    rod_length: float = 1.0
+    rod_radius: float = 0.015
+    post_radius: float = 0.02
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything the simulator reads.
+
+    Attributes:
+        device: Warp device, ``"cpu"`` or ``"cuda:0"``.
+        scale: internal units per metre (100: Newton VBD runs at centimetre scale).
+        fps: frames per second; primitives and settling count in frames.
+        substeps: solver steps per frame.
+        iterations: VBD iterations per step.
+        world_spacing: distance between neighbouring worlds in the shared scene, m (each world
+            is one garment; worlds are spaced apart so they never touch).
+        settle_speed: settling stops once every particle is slower than this, m/s.
+        settle_frames: settling stops after this many frames in any case.
+        explode_speed: a world whose particles move faster than this is reported diverged, m/s.
+        cloth, gripper, rack, camera: see their classes; ``rack=None`` leaves the rack out.
+    """
+
+    device: str = "cpu"
+    scale: float = 100.0
+    fps: float = 60.0
+    substeps: int = 8
+    iterations: int = 5
+    world_spacing: float = 5.0
+    settle_speed: float = 0.05
+    settle_frames: int = 120
+    explode_speed: float = 30.0
+    cloth: ClothConfig = field(default_factory=ClothConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    rack: RackConfig | None = None
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+    def __post_init__(self):
+        positive = ("scale", "fps", "substeps", "iterations", "world_spacing", "settle_speed",
+                    "settle_frames", "explode_speed")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"sim config {name}={getattr(self, name)!r} must be > 0")
+        c = self.cloth
+        if c.self_contact_margin <= 0 or c.particle_radius <= 0:
+            raise ValueError("sim config cloth.self_contact_margin and particle_radius must be > 0")
+
+    @property
+    def frame_dt(self) -> float:
+        return 1.0 / self.fps
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any] | None) -> SimConfig:
+        """Builds a config from nested plain values (e.g. a Hydra ``sim`` group); unknown keys
+        raise ValueError naming them and the valid ones."""
+        values = dict(values or {})
+        nested = {"cloth": ClothConfig, "gripper": GripperConfig, "rack": RackConfig,
+                  "camera": CameraConfig}
+        out = {}
+        for key, value in values.items():
+            if key in nested:
+                if value is None and key == "rack":
+                    out[key] = None
+                    continue
+                out[key] = _build(nested[key], dict(value), f"sim.{key}")
+            else:
+                out[key] = value
+        return _build(cls, out, "sim")
+
+
+def _build(cls, values: dict[str, Any], where: str):
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ValueError(f"unknown {where} setting(s) {unknown}: valid are {sorted(names)}")
+    return cls(**values)

@@ -1,0 +1,450 @@
+"""``GarmentSim``: many garments, one Newton world each, stepped together.
+
+Each garment is a VBD cloth (Newton's vertex block descent solver, self-contact on) lying on a
+table (the ground plane), optionally beside a rack. Grippers are kinematic particle attachments:
+grasping at a point takes the particles near it off the solver (``ParticleFlags.ACTIVE`` cleared)
+and a Warp kernel moves them along the gripper's path every substep; releasing hands them back.
+
+All public positions are metres in each world's own frame (the table's centre at the origin,
+z up); internally the solver runs at centimetre scale and the worlds sit side by side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import newton
+import numpy as np
+import warp as wp
+
+from ugm.garments import Garment
+from ugm.sim import _kernels
+from ugm.sim.camera import Observation, TopDownCamera
+from ugm.sim.config import SimConfig
+
+__all__ = ["ActionResult", "GarmentSim"]
+
+_ACTIVE = int(newton.ParticleFlags.ACTIVE)
+_MAX_ARMS = 2
+
+
+@dataclass
+class ActionResult:
+    """What one primitive did in one world.
+
+    Attributes:
+        valid: the action ran; False when it was refused or the world diverged.
+        reason: why not, e.g. ``"arm 0 pick point is 0.31 m from the cloth"``.
+        frames: frames simulated for it (including settling).
+    """
+
+    valid: bool
+    reason: str = ""
+    frames: int = 0
+
+
+class GarmentSim:
+    """Simulates ``garments``, one world each, all starting flat.
+
+    Args:
+        garments: the garments, one world each.
+        device: Warp device (``"cpu"``, ``"cuda:0"``); overrides ``config.device``.
+        config: a ``SimConfig`` or its plain-dict form (e.g. the Hydra ``sim`` group).
+    """
+
+    def __init__(self, garments: list[Garment], *, device: str | None = None, config=None):
+        if not garments:
+            raise ValueError("GarmentSim needs at least one garment")
+        cfg = config if isinstance(config, SimConfig) else SimConfig.from_dict(config)
+        self.config = cfg
+        self.device = device or cfg.device
+        self.garments = list(garments)
+        self.world_count = len(self.garments)
+        S = cfg.scale
+        cols = math.ceil(math.sqrt(self.world_count))
+        self.world_offsets = np.array(
+            [[(w % cols) * cfg.world_spacing, (w // cols) * cfg.world_spacing, 0.0]
+             for w in range(self.world_count)]
+        )
+        sizes = [len(g.vertices) for g in self.garments]
+        self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self._rest = [
+            g.vertices.astype(np.float64) + [0.0, 0.0, cfg.cloth.particle_radius]
+            for g in self.garments
+        ]
+
+        builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
+        c = cfg.cloth
+        builder.default_shape_cfg.ke = c.contact_ke
+        builder.default_shape_cfg.kd = c.contact_kd
+        builder.default_shape_cfg.mu = c.friction
+        for w, g in enumerate(self.garments):
+            builder.begin_world()
+            pts = (self._rest[w] + self.world_offsets[w]) * S
+            builder.add_cloth_mesh(
+                pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), scale=1.0,
+                vel=wp.vec3(0.0, 0.0, 0.0), vertices=[wp.vec3(*p) for p in pts],
+                indices=g.faces.reshape(-1).tolist(), density=c.density,
+                tri_ke=c.stretch_ke, tri_ka=c.shear_ka, tri_kd=c.stretch_kd,
+                edge_ke=c.bend_ke, edge_kd=c.bend_kd, particle_radius=c.particle_radius * S,
+            )
+            if cfg.rack is not None:
+                self._add_rack(builder, self.world_offsets[w])
+            builder.end_world()
+        builder.add_ground_plane()
+        builder.color(include_bending=True)
+        self.model = builder.finalize(device=self.device)
+        self.model.soft_contact_ke = c.contact_ke
+        self.model.soft_contact_kd = c.contact_kd
+        self.model.soft_contact_mu = c.friction
+        self.model.edge_rest_angle.zero_()  # the flat state is the bending rest shape
+        pipeline = newton.CollisionPipeline(self.model, soft_contact_gap=c.particle_radius * S)
+        self.solver = newton.solvers.SolverVBD(
+            self.model,
+            iterations=cfg.iterations,
+            particle_enable_self_contact=c.self_contact,
+            particle_self_contact_margin=c.self_contact_margin * S,
+            particle_self_contact_gap=c.self_contact_gap * S,
+            collision_pipeline=pipeline,
+        )
+        self._state_0, self._state_1 = self.model.state(), self.model.state()
+        self._control = self.model.control()
+        self._flags_rest = self.model.particle_flags.numpy().copy()
+
+        P = self.model.particle_count
+        self._grasp_slot = wp.full(P, -1, dtype=wp.int32, device=self.device)
+        self._grasp_offset = wp.zeros(P, dtype=wp.vec3, device=self.device)
+        self._path = wp.zeros((2, self.world_count * _MAX_ARMS), dtype=wp.vec3, device=self.device)
+        self._frame = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self.diverged = np.zeros(self.world_count, dtype=bool)
+        self._diverged_reason = [""] * self.world_count
+        self._camera: TopDownCamera | None = None
+        self.frames_simulated = 0
+
+    # ----------------------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Every garment back to its flat rest state, at rest, released, healthy."""
+        S = self.config.scale
+        q = np.concatenate([(r + o) * S for r, o in zip(self._rest, self.world_offsets, strict=True)])
+        for state in (self._state_0, self._state_1):
+            state.particle_q.assign(q.astype(np.float32))
+            state.particle_qd.zero_()
+        self.model.particle_flags.assign(self._flags_rest)
+        self._grasp_slot.fill_(-1)
+        self.diverged[:] = False
+        self._diverged_reason = [""] * self.world_count
+
+    def positions(self) -> list[np.ndarray]:
+        """Particle positions of each world: a list of (V_w, 3) float32 arrays, metres."""
+        q = self._state_0.particle_q.numpy().astype(np.float64) / self.config.scale
+        return [
+            (q[self._starts[w] : self._starts[w + 1]] - self.world_offsets[w]).astype(np.float32)
+            for w in range(self.world_count)
+        ]
+
+    def velocities(self) -> list[np.ndarray]:
+        """Particle velocities of each world: a list of (V_w, 3) float32 arrays, m/s."""
+        qd = self._state_0.particle_qd.numpy() / self.config.scale
+        return [qd[self._starts[w] : self._starts[w + 1]].copy() for w in range(self.world_count)]
+
+    def observe(self, n_points: int, *, seed: int = 0) -> list[Observation]:
+        """Top-down partial point cloud of each world, with traced vertex ids."""
+        if self._camera is None:
+            self._camera = TopDownCamera(self.config.camera, device=self.device)
+        faces = [g.faces for g in self.garments]
+        return self._camera.observe(self.positions(), faces, n_points, seed=seed)
+
+    # ------------------------------------------------------------------------ primitives
+    def settle(self, *, max_frames: int | None = None) -> int:
+        """Steps until every healthy world's particles are slower than ``settle_speed`` (or
+        ``max_frames``, default ``config.settle_frames``); returns the frames stepped."""
+        limit = self.config.settle_frames if max_frames is None else max_frames
+        for frame in range(limit):
+            self._step_frame()
+            speeds = self._max_speeds()
+            if np.all(speeds[~self.diverged] < self.config.settle_speed):
+                return frame + 1
+        return limit
+
+    def pick_place(self, pick, place, *, lift_height: float | None = None,
+                   speed: float | None = None, settle: bool = True) -> list[ActionResult]:
+        """Grasp at ``pick``, lift, carry over to ``place``, lower, release, settle.
+
+        Args:
+            pick, place: (W, A, 3) points in metres, A = 1 or 2 arms.
+            lift_height: above the higher of pick and place, m (default from config).
+            speed: gripper speed, m/s (default from config).
+            settle: settle after releasing.
+        """
+        pick = self._points(pick, "pick")
+        place = self._points(place, "place", arms=pick.shape[1])
+        lift = self.config.gripper.lift_height if lift_height is None else lift_height
+        top = np.maximum(pick[..., 2], place[..., 2])[..., None] + lift
+        waypoints = [pick, _with_z(pick, top), _with_z(place, top), place]
+        return self._grasp_move_release(pick, waypoints, speed=speed, settle=settle)
+
+    def fling(self, pick, *, height: float | None = None, swing: float = 0.35,
+              speed: float = 1.6, settle: bool = True) -> list[ActionResult]:
+        """Two-arm fling: grasp both points, lift, stretch the cloth between them until taut,
+        swing forward, then back and down so the garment lands spread out; release, settle.
+
+        Args:
+            pick: (W, 2, 3) grasp points, m.
+            height: lift height of the grippers above the table, m (default: 0.9 x the
+                garment's longest flat extent, clipped to [0.5, 1.2]).
+            swing: forward and backward swing distance, m.
+            speed: gripper speed during the swing, m/s.
+        """
+        pick = self._points(pick, "pick", arms=2)
+        q = self.positions()
+        lifted, spread, forward, back = [], [], [], []
+        for w, g in enumerate(self.garments):
+            extent = float(np.ptp(g.vertices[:, :2], axis=0).max())
+            h = np.clip(0.9 * extent, 0.5, 1.2) if height is None else height
+            mid = pick[w, :, :2].mean(axis=0)
+            axis = pick[w, 1, :2] - pick[w, 0, :2]
+            axis = axis / (np.linalg.norm(axis) + 1e-9)
+            # taut: the grippers as far apart as the grasped points are on the flat cloth
+            ids = [int(np.argmin(np.linalg.norm(q[w] - p, axis=1))) for p in pick[w]]
+            width = min(0.95 * float(np.linalg.norm(np.subtract(*g.vertices[ids, :2]))), 1.3)
+            ahead = np.array([-axis[1], axis[0]])
+            ahead = ahead if ahead[1] >= 0 else -ahead  # fling towards +y
+            ends = [mid - axis * width / 2, mid + axis * width / 2]
+            lifted.append([[*pick[w, a, :2], h] for a in range(2)])
+            spread.append([[*ends[a], h] for a in range(2)])
+            forward.append([[*(ends[a] + swing * ahead), h] for a in range(2)])
+            back.append([[*(ends[a] - swing * ahead), 0.05] for a in range(2)])
+        waypoints = [pick, *(np.asarray(x) for x in (lifted, spread, forward, back))]
+        speeds = [self.config.gripper.speed, self.config.gripper.speed, speed, speed]
+        return self._grasp_move_release(pick, waypoints, speed=speeds, settle=settle)
+
+    def drop(self, *, height: float = 1.0, seed: int = 0, settle: bool = True) -> list[ActionResult]:
+        """Lift each garment by a random top-surface point to ``height`` (m above the table),
+        release it, let it fall and settle."""
+        q = self.positions()
+        pick = np.zeros((self.world_count, 1, 3))
+        for w in range(self.world_count):
+            rng = np.random.default_rng([seed, w])
+            top = np.flatnonzero(q[w][:, 2] >= np.percentile(q[w][:, 2], 50))
+            pick[w, 0] = q[w][rng.choice(top)]
+        up = _with_z(pick, np.full(pick.shape[:2] + (1,), height))
+        return self._grasp_move_release(pick, [pick, up, up], speed=None, settle=settle)
+
+    def random_deform(self, k: int, *, seed: int = 0, settle: bool = True) -> list[ActionResult]:
+        """``k`` random one-arm pick-and-place moves per world, as in the paper's self-play:
+        pick a random keypoint; place it on a random point of the cloth at least 0.3 m away,
+        or shift it by 0.1-0.5 m in a random direction."""
+        results = [ActionResult(True) for _ in range(self.world_count)]
+        for move in range(k):
+            q = self.positions()
+            pick = np.zeros((self.world_count, 1, 3))
+            place = np.zeros((self.world_count, 1, 3))
+            for w, g in enumerate(self.garments):
+                rng = np.random.default_rng([seed, move, w])
+                names = sorted(g.keypoints)
+                pick[w, 0] = q[w][g.keypoints[names[rng.integers(len(names))]]]
+                far = np.flatnonzero(np.linalg.norm(q[w][:, :2] - pick[w, 0, :2], axis=1) > 0.3)
+                if len(far) and rng.random() < 0.5:
+                    place[w, 0, :2] = q[w][rng.choice(far), :2]
+                else:
+                    angle, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.1, 0.5)
+                    place[w, 0, :2] = pick[w, 0, :2] + dist * np.array([np.cos(angle), np.sin(angle)])
+                place[w, 0, 2] = self.config.cloth.particle_radius
+            for w, r in enumerate(self.pick_place(pick, place, settle=settle)):
+                results[w].frames += r.frames
+                if not r.valid and results[w].valid:
+                    results[w] = ActionResult(False, f"move {move}: {r.reason}", results[w].frames)
+        return results
+
+    def hang(self, pick, *, clearance: float = 0.2, settle: bool = True) -> list[ActionResult]:
+        """Hang on the rack: grasp, lift above the rod, carry over it, lower behind it, release,
+        settle. Needs ``config.rack``.
+
+        Args:
+            pick: (W, A, 3) grasp points, m.
+            clearance: how far above the rod the grasped points pass, m.
+        """
+        rack = self.config.rack
+        if rack is None:
+            raise ValueError("hang needs a rack: set sim config rack (e.g. RackConfig())")
+        pick = self._points(pick, "pick")
+        over = rack.rod_height + rack.rod_radius + clearance
+        above = _with_z(pick, np.full(pick.shape[:2] + (1,), over))
+        beyond = above.copy()
+        beyond[..., 1] = rack.rod_y + 0.12
+        lowered = _with_z(beyond, np.full(pick.shape[:2] + (1,), rack.rod_height - 0.05))
+        return self._grasp_move_release(pick, [pick, above, beyond, lowered], speed=None,
+                                        settle=settle)
+
+    # ----------------------------------------------------------------------- internals
+    def _add_rack(self, builder, offset: np.ndarray) -> None:
+        rack, S = self.config.rack, self.config.scale
+        x0 = offset[0] - rack.rod_length / 2
+        post = wp.transform(wp.vec3(*(np.array([x0, offset[1] + rack.rod_y, rack.rod_height / 2]) * S)),
+                            wp.quat_identity())
+        builder.add_shape_capsule(-1, xform=post, radius=rack.post_radius * S,
+                                  half_height=rack.rod_height / 2 * S)
+        along_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), math.pi / 2)
+        rod = wp.transform(wp.vec3(*(np.array([offset[0], offset[1] + rack.rod_y, rack.rod_height]) * S)),
+                           along_x)
+        builder.add_shape_capsule(-1, xform=rod, radius=rack.rod_radius * S,
+                                  half_height=rack.rod_length / 2 * S)
+
+    def _points(self, value, name: str, *, arms: int | None = None) -> np.ndarray:
+        arr = np.asarray(value, dtype=np.float64)
+        want = f"(W={self.world_count}, A, 3)" if arms is None else f"({self.world_count}, {arms}, 3)"
+        if arr.ndim != 3 or arr.shape[0] != self.world_count or arr.shape[2] != 3 or not (
+            1 <= arr.shape[1] <= _MAX_ARMS
+        ) or (arms is not None and arr.shape[1] != arms):
+            raise ValueError(f"{name} must have shape {want} with A = 1 or 2, got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} holds NaN or infinite values")
+        return arr
+
+    def _pick_validity(self, pick: np.ndarray, q: list[np.ndarray]):
+        tol = self.config.gripper.pick_tolerance
+        valid = np.ones(self.world_count, dtype=bool)
+        reasons = [""] * self.world_count
+        for w in range(self.world_count):
+            if self.diverged[w]:
+                valid[w], reasons[w] = False, self._diverged_reason[w]
+                continue
+            for a in range(pick.shape[1]):
+                d = float(np.linalg.norm(q[w] - pick[w, a], axis=1).min())
+                if d > tol:
+                    valid[w] = False
+                    reasons[w] = f"arm {a} pick point is {d:.3f} m from the cloth (bound {tol} m)"
+                    break
+        return valid, reasons
+
+    def _grasp_move_release(self, pick, waypoints, *, speed, settle) -> list[ActionResult]:
+        cfg, S = self.config, self.config.scale
+        q = self.positions()
+        valid, reasons = self._pick_validity(pick, q)
+        path = _sample_path(waypoints, speed if speed is not None else cfg.gripper.speed,
+                            cfg.frame_dt)  # (F + 1, W, A, 3)
+        frames = len(path) - 1
+        slot = np.full(self.model.particle_count, -1, dtype=np.int32)
+        offset = np.zeros((self.model.particle_count, 3), dtype=np.float32)
+        for w in np.flatnonzero(valid):
+            for a in range(pick.shape[1]):
+                ids = self._grasped(q[w], pick[w, a])
+                slot[self._starts[w] + ids] = w * _MAX_ARMS + a
+                offset[self._starts[w] + ids] = (q[w][ids] - pick[w, a]) * S
+        # gripper paths in the shared scene, internal units: (F + 1, W * MAX_ARMS, 3)
+        scene_path = np.zeros((frames + 1, self.world_count, _MAX_ARMS, 3), dtype=np.float32)
+        scene_path[:, :, : pick.shape[1]] = (path + self.world_offsets[None, :, None]) * S
+        self._path = wp.array(scene_path.reshape(frames + 1, -1), dtype=wp.vec3, device=self.device)
+        self._grasp_slot.assign(slot)
+        self._grasp_offset.assign(offset)
+        flags = self.model.particle_flags.numpy().copy()
+        flags[slot >= 0] &= ~_ACTIVE
+        self.model.particle_flags.assign(flags)
+        self._frame.zero_()
+        for _ in range(frames):
+            self._step_frame(driving=True, last=frames)
+        flags = self.model.particle_flags.numpy().copy()  # release
+        flags[slot >= 0] |= _ACTIVE
+        self.model.particle_flags.assign(flags)
+        self._grasp_slot.fill_(-1)
+        total = frames + (self.settle() if settle else 0)
+        results = []
+        for w in range(self.world_count):
+            if self.diverged[w]:
+                results.append(ActionResult(False, self._diverged_reason[w], total))
+            else:
+                results.append(ActionResult(bool(valid[w]), reasons[w], total))
+        return results
+
+    def _grasped(self, q: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """Particle ids a gripper at ``point`` attaches: within ``grasp_radius`` horizontally,
+        the topmost first (within ``grasp_depth`` of the highest); at least the nearest one."""
+        g = self.config.gripper
+        near = np.flatnonzero(np.linalg.norm(q[:, :2] - point[:2], axis=1) <= g.grasp_radius)
+        if len(near) == 0:
+            return np.array([int(np.argmin(np.linalg.norm(q - point, axis=1)))])
+        top = q[near, 2].max()
+        return near[q[near, 2] >= top - g.grasp_depth]
+
+    def _step_frame(self, *, driving: bool = False, last: int = 0) -> None:
+        cfg = self.config
+        dt = cfg.frame_dt / cfg.substeps
+        for k in range(cfg.substeps):
+            self._state_0.clear_forces()
+            self.solver.step(self._state_0, self._state_1, self._control, None, dt)
+            if driving:
+                wp.launch(
+                    _kernels.drive_grasped, dim=self.model.particle_count,
+                    inputs=[self._grasp_slot, self._grasp_offset, self._path, self._frame,
+                            (k + 1) / cfg.substeps, cfg.frame_dt,
+                            self._state_1.particle_q, self._state_1.particle_qd],
+                    device=self.device,
+                )
+            self._state_0, self._state_1 = self._state_1, self._state_0
+        if driving:
+            wp.launch(_kernels.advance_frame, dim=1, inputs=[self._frame, last - 1],
+                      device=self.device)
+        self.frames_simulated += 1
+        self._check_health()
+
+    def _max_speeds(self) -> np.ndarray:
+        qd = self._state_0.particle_qd.numpy()
+        speed = np.linalg.norm(qd, axis=1) / self.config.scale
+        return np.array([speed[self._starts[w] : self._starts[w + 1]].max()
+                         for w in range(self.world_count)])
+
+    def _check_health(self) -> None:
+        """Flags worlds whose state went NaN or whose particles exceed ``explode_speed``; a
+        flagged world goes back to its flat state and its particles stop, so the others go on."""
+        q = self._state_0.particle_q.numpy()
+        qd = self._state_0.particle_qd.numpy()
+        speed = np.linalg.norm(qd, axis=1) / self.config.scale
+        for w in np.flatnonzero(~self.diverged):
+            sl = slice(self._starts[w], self._starts[w + 1])
+            bad_value = not (np.all(np.isfinite(q[sl])) and np.all(np.isfinite(qd[sl])))
+            too_fast = not bad_value and speed[sl].max() > self.config.explode_speed
+            if bad_value or too_fast:
+                what = "NaN state" if bad_value else f"speed {speed[sl].max():.1f} m/s"
+                self._freeze(w, f"world {w} diverged ({what}) at frame {self.frames_simulated}")
+
+    def _freeze(self, w: int, reason: str) -> None:
+        S = self.config.scale
+        sl = slice(int(self._starts[w]), int(self._starts[w + 1]))
+        rest = ((self._rest[w] + self.world_offsets[w]) * S).astype(np.float32)
+        for state in (self._state_0, self._state_1):
+            q = state.particle_q.numpy().copy()
+            qd = state.particle_qd.numpy().copy()
+            q[sl], qd[sl] = rest, 0.0
+            state.particle_q.assign(q)
+            state.particle_qd.assign(qd)
+        flags = self.model.particle_flags.numpy().copy()
+        flags[sl] &= ~_ACTIVE
+        self.model.particle_flags.assign(flags)
+        slot = self._grasp_slot.numpy().copy()
+        slot[sl] = -1
+        self._grasp_slot.assign(slot)
+        self.diverged[w] = True
+        self._diverged_reason[w] = reason
+
+
+def _with_z(points: np.ndarray, z: np.ndarray) -> np.ndarray:
+    out = np.array(points, dtype=np.float64, copy=True)
+    out[..., 2] = np.broadcast_to(z, out.shape[:-1] + (1,))[..., 0]
+    return out
+
+
+def _sample_path(waypoints: list[np.ndarray], speed, frame_dt: float) -> np.ndarray:
+    """(F + 1, W, A, 3) gripper positions at frame boundaries along straight segments between
+    (W, A, 3) waypoints; all worlds and arms move in lockstep, each segment taking as many frames
+    as its longest move needs at ``speed`` (m/s, one value or one per segment). A segment that
+    moves nothing (a hold) takes 5 frames."""
+    speeds = speed if isinstance(speed, list | tuple) else [speed] * (len(waypoints) - 1)
+    out = [np.asarray(waypoints[0], dtype=np.float64)[None]]
+    for a, b, v in zip(waypoints[:-1], waypoints[1:], speeds, strict=True):
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        longest = float(np.linalg.norm(b - a, axis=-1).max())
+        n = max(5, math.ceil(longest / (v * frame_dt)))
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None, None, None]
+        out.append(a[None] + t * (b - a)[None])
+    return np.concatenate(out)
