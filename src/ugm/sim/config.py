@@ -27,11 +27,17 @@ class ClothConfig:
         particle_radius: particle radius for table and rack contact, m.
         self_contact: VBD vertex-triangle and edge-edge self-contact on.
         self_contact_margin: self-contact interaction distance, m (below the layer gap).
-        self_contact_gap: extra self-contact detection distance, m.
+        self_contact_gap: extra self-contact detection distance, m. Newton's VBD never moves a
+            particle more than about 0.42 x (margin + gap) per substep (its penetration-free
+            truncation), so this also caps the cloth's speed at that distance per substep:
+            0.42 x 1.5 cm at 600 substeps/s is 3.8 m/s, enough for a fall from 0.7 m.
+        self_contact_detection: ``"twice"`` per step (before and after the solver's
+            initialisation, Newton's default) or ``"once"`` (before it; faster, a little less
+            safe against tunnelling).
         contact_ke, contact_kd, friction: cloth-table, cloth-rack and self-contact response.
     """
 
-    density: float = 0.02
+    density: float = 0.002
     stretch_ke: float = 1.0e4
     shear_ka: float = 1.0e4
     stretch_kd: float = 1.5e-2
@@ -40,8 +46,9 @@ class ClothConfig:
     particle_radius: float = 0.004
     self_contact: bool = True
     self_contact_margin: float = 0.003
-    self_contact_gap: float = 0.002
-    contact_ke: float = 1.0e4
+    self_contact_gap: float = 0.012
+    self_contact_detection: str = "twice"
+    contact_ke: float = 1.0e5
     contact_kd: float = 10.0
     friction: float = 0.5
 
@@ -51,7 +58,9 @@ class GripperConfig:
     """Kinematic grippers.
 
     Attributes:
-        grasp_radius: particles this close (horizontally) to a pick point are attached, m.
+        grasp_radius: particles this close (horizontally) to a pick point are attached, m; on
+            a mesh coarser than this the gripper takes the nearest ring (1.1 edge lengths),
+            so that a single particle never carries the garment.
         grasp_depth: of those, the ones within this depth below the topmost are attached, m.
         pick_tolerance: a pick point farther than this from every particle is invalid, m.
         speed: gripper travel speed, m/s.
@@ -103,8 +112,8 @@ class SimConfig:
     device: str = "cpu"
     scale: float = 100.0
     fps: float = 60.0
-    substeps: int = 8
-    iterations: int = 5
+    substeps: int = 10
+    iterations: int = 10
     world_spacing: float = 5.0
     settle_speed: float = 0.05
     settle_frames: int = 120
@@ -121,6 +130,11 @@ class SimConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"sim config {name}={getattr(self, name)!r} must be > 0")
         c = self.cloth
+        if c.self_contact_detection not in ("once", "twice"):
+            raise ValueError(
+                f"sim config cloth.self_contact_detection={c.self_contact_detection!r}: "
+                "valid are 'once', 'twice'"
+            )
         if c.self_contact_margin <= 0 or c.particle_radius <= 0:
             raise ValueError("sim config cloth.self_contact_margin and particle_radius must be > 0")
 

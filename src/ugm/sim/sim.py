@@ -26,6 +26,11 @@ from ugm.sim.config import SimConfig
 __all__ = ["ActionResult", "GarmentSim"]
 
 _ACTIVE = int(newton.ParticleFlags.ACTIVE)
+_SELF_CONTACT = newton.solvers.SolverBase.CollisionSlot.SOFT_SELF_CONTACT
+_DETECTION = {  # when in a step self-contact detection runs
+    "once": newton.solvers.SolverBase.CollisionFrequencyType.PRE_INIT,
+    "twice": newton.solvers.SolverBase.CollisionFrequencyType.PRE_POST_INIT,
+}
 _MAX_ARMS = 2
 
 
@@ -107,6 +112,7 @@ class GarmentSim:
             particle_self_contact_margin=c.self_contact_margin * S,
             particle_self_contact_gap=c.self_contact_gap * S,
             collision_pipeline=pipeline,
+            collision_frequency_type={_SELF_CONTACT: _DETECTION[c.self_contact_detection]},
         )
         self._state_0, self._state_1 = self.model.state(), self.model.state()
         self._control = self.model.control()
@@ -178,7 +184,7 @@ class GarmentSim:
             settle: settle after releasing.
         """
         pick = self._points(pick, "pick")
-        place = self._points(place, "place", arms=pick.shape[1])
+        place = self._lowered_onto_cloth(pick, self._points(place, "place", arms=pick.shape[1]))
         lift = self.config.gripper.lift_height if lift_height is None else lift_height
         top = np.maximum(pick[..., 2], place[..., 2])[..., None] + lift
         waypoints = [pick, _with_z(pick, top), _with_z(place, top), place]
@@ -229,7 +235,9 @@ class GarmentSim:
             top = np.flatnonzero(q[w][:, 2] >= np.percentile(q[w][:, 2], 50))
             pick[w, 0] = q[w][rng.choice(top)]
         up = _with_z(pick, np.full(pick.shape[:2] + (1,), height))
-        return self._grasp_move_release(pick, [pick, up, up], speed=None, settle=settle)
+        fall = math.ceil(2.0 * math.sqrt(2.0 * height / 9.81) * self.config.fps)  # with margin
+        return self._grasp_move_release(pick, [pick, up, up], speed=None, settle=settle,
+                                        extra_settle_frames=fall)
 
     def random_deform(self, k: int, *, seed: int = 0, settle: bool = True) -> list[ActionResult]:
         """``k`` random one-arm pick-and-place moves per world, as in the paper's self-play:
@@ -291,6 +299,26 @@ class GarmentSim:
         builder.add_shape_capsule(-1, xform=rod, radius=rack.rod_radius * S,
                                   half_height=rack.rod_length / 2 * S)
 
+    def _lowered_onto_cloth(self, pick: np.ndarray, place: np.ndarray) -> np.ndarray:
+        """``place`` with its height raised where cloth lies under it: a gripper lowers the
+        cloth it carries onto what is there, never through it. The carried cloth reaches
+        ``grasp_depth`` below the gripper; it stops a particle diameter above the cloth top."""
+        g, r = self.config.gripper, self.config.cloth.particle_radius
+        q = self.positions()
+        out = place.copy()
+        for w in range(self.world_count):
+            carried = np.zeros(len(q[w]), dtype=bool)
+            for a in range(pick.shape[1]):
+                carried |= np.linalg.norm(q[w][:, :2] - pick[w, a, :2], axis=1) <= 2 * g.grasp_radius
+            for a in range(place.shape[1]):
+                below = ~carried & (
+                    np.linalg.norm(q[w][:, :2] - place[w, a, :2], axis=1) <= g.grasp_radius
+                )
+                if below.any():
+                    floor = q[w][below, 2].max() + g.grasp_depth + 2 * r
+                    out[w, a, 2] = max(place[w, a, 2], floor)
+        return out
+
     def _points(self, value, name: str, *, arms: int | None = None) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
         want = f"(W={self.world_count}, A, 3)" if arms is None else f"({self.world_count}, {arms}, 3)"
@@ -318,7 +346,8 @@ class GarmentSim:
                     break
         return valid, reasons
 
-    def _grasp_move_release(self, pick, waypoints, *, speed, settle) -> list[ActionResult]:
+    def _grasp_move_release(self, pick, waypoints, *, speed, settle,
+                            extra_settle_frames: int = 0) -> list[ActionResult]:
         cfg, S = self.config, self.config.scale
         q = self.positions()
         valid, reasons = self._pick_validity(pick, q)
@@ -329,7 +358,7 @@ class GarmentSim:
         offset = np.zeros((self.model.particle_count, 3), dtype=np.float32)
         for w in np.flatnonzero(valid):
             for a in range(pick.shape[1]):
-                ids = self._grasped(q[w], pick[w, a])
+                ids = self._grasped(q[w], pick[w, a], self.garments[w].edge_length)
                 slot[self._starts[w] + ids] = w * _MAX_ARMS + a
                 offset[self._starts[w] + ids] = (q[w][ids] - pick[w, a]) * S
         # gripper paths in the shared scene, internal units: (F + 1, W * MAX_ARMS, 3)
@@ -348,7 +377,9 @@ class GarmentSim:
         flags[slot >= 0] |= _ACTIVE
         self.model.particle_flags.assign(flags)
         self._grasp_slot.fill_(-1)
-        total = frames + (self.settle() if settle else 0)
+        if settle:
+            frames += self.settle(max_frames=cfg.settle_frames + extra_settle_frames)
+        total = frames
         results = []
         for w in range(self.world_count):
             if self.diverged[w]:
@@ -357,11 +388,13 @@ class GarmentSim:
                 results.append(ActionResult(bool(valid[w]), reasons[w], total))
         return results
 
-    def _grasped(self, q: np.ndarray, point: np.ndarray) -> np.ndarray:
-        """Particle ids a gripper at ``point`` attaches: within ``grasp_radius`` horizontally,
-        the topmost first (within ``grasp_depth`` of the highest); at least the nearest one."""
+    def _grasped(self, q: np.ndarray, point: np.ndarray, edge_length: float) -> np.ndarray:
+        """Particle ids a gripper at ``point`` attaches: within ``grasp_radius`` (at least 1.1
+        edge lengths) horizontally, the topmost first (within ``grasp_depth`` of the highest);
+        at least the nearest one."""
         g = self.config.gripper
-        near = np.flatnonzero(np.linalg.norm(q[:, :2] - point[:2], axis=1) <= g.grasp_radius)
+        radius = max(g.grasp_radius, 1.1 * edge_length)
+        near = np.flatnonzero(np.linalg.norm(q[:, :2] - point[:2], axis=1) <= radius)
         if len(near) == 0:
             return np.array([int(np.argmin(np.linalg.norm(q - point, axis=1)))])
         top = q[near, 2].max()

@@ -1,0 +1,15 @@
+# A simulator for 2 CPU cores with tiny garments: 30 frames/s of 10 substeps, fewer iterations.
+# (Newton VBD truncates each particle's step to a fraction of its distance to the nearest cloth
+# it could touch, so a garment whose layers touch needs short substeps to move at real speeds:
+# with 120 substeps/s a released hanging top barely falls, with 300/s it falls freely.)
+defaults:
+  - default
+  - _self_
+fps: 30
+substeps: 10
+iterations: 4
+settle_frames: 20
+cloth:
+  self_contact_detection: once
+gripper:
+  speed: 1.2

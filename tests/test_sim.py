@@ -1,0 +1,185 @@
+"""The simulator on the CPU: tiny garments, short horizons, the ``sim=cpu`` settings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from ugm.garments import make_garment
+from ugm.sim import GarmentSim, RackConfig, SimConfig, metrics
+from ugm.train import CONF_DIR
+
+
+def cpu_config(**changes) -> SimConfig:
+    """The repo's ``conf/sim/cpu.yaml``, with a small camera image."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=["sim=cpu"])
+    values = OmegaConf.to_container(cfg.sim, resolve=True)
+    values["camera"]["resolution"] = 96
+    for key, value in changes.items():
+        if isinstance(value, dict):
+            values[key] = {**(values.get(key) or {}), **value}
+        else:
+            values[key] = value
+    return SimConfig.from_dict(values)
+
+
+@pytest.fixture(scope="module")
+def top():
+    return make_garment("tops", seed=1, resolution="tiny", sleeve_length=0.4)
+
+
+@pytest.fixture(scope="module")
+def sim(top):
+    return GarmentSim([top], config=cpu_config())
+
+
+@pytest.fixture(scope="module")
+def two_worlds(top):
+    return GarmentSim([top, make_garment("trousers", seed=2, resolution="tiny")],
+                      config=cpu_config())
+
+
+def point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(P, T) distance from each point (P, 3) to each triangle (T, 3, 3), metres; sampled on a
+    fine barycentric lattice (error under 1 mm for these triangles)."""
+    n = 24
+    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    keep = i + j <= n
+    bary = np.stack([i[keep], j[keep], n - i[keep] - j[keep]], 1) / n
+    samples = np.einsum("lk,tkd->tld", bary, tri)  # (T, L, 3)
+    d = np.linalg.norm(p[:, None, None] - samples[None], axis=-1)  # (P, T, L)
+    return d.min(axis=-1)
+
+
+def test_flat_garment_stays_flat(two_worlds, top):
+    sim = two_worlds
+    sim.reset()
+    sim.settle(max_frames=10)
+    q = sim.positions()
+    assert len(q) == 2 and q[0].shape == top.vertices.shape and q[0].dtype == np.float32
+    for w, g in enumerate(sim.garments):
+        assert np.all(np.isfinite(q[w]))
+        assert metrics.coverage(q[w], g) > 0.97
+        assert q[w][:, 2].min() > -0.001 and q[w][:, 2].max() < 0.03
+    assert not sim.diverged.any()
+
+
+def test_drop_crumples_above_the_table(sim):
+    sim.reset()
+    results = sim.drop(height=1.0, seed=3)
+    assert all(r.valid for r in results), results
+    for w, g in enumerate(sim.garments):
+        q = sim.positions()[w]
+        assert np.all(np.isfinite(q))
+        assert q[:, 2].min() > -sim.config.cloth.particle_radius, "a particle sank into the table"
+        assert q[:, 2].max() < 0.3, "the garment should be lying down after settling"
+        assert metrics.coverage(q, g) < 0.85, "a dropped garment should be crumpled"
+
+
+def test_fold_sleeve_onto_body_keeps_layers_apart(sim, top):
+    sim.reset()
+    q = sim.positions()
+    kp = top.keypoints
+    pick = q[0][[kp["left_sleeve_end"]]][None]
+    place = q[0][[kp["neck_front_center"]]][None].copy()
+    place[..., 2] = 0.01
+    results = sim.pick_place(pick, place)
+    assert results[0].valid, results
+    q = sim.positions()[0]
+    assert np.linalg.norm(q[kp["left_sleeve_end"], :2] - place[0, 0, :2]) < 0.1
+    sleeve = np.flatnonzero(top.parts == top.part_names.index("left_sleeve"))
+    torso = top.faces[np.all(top.parts[top.faces] == 0, axis=1)]
+    torso_ids = np.flatnonzero(top.parts == 0)
+    flat = top.vertices
+    from_root = np.min(np.linalg.norm(flat[sleeve, None] - flat[None, torso_ids], axis=-1), 1)
+    far = sleeve[from_root > 2.5 * top.edge_length]  # not sewn next to the torso
+    over = far[q[far, 0] < 0.2]  # and now lying over the body
+    assert len(over) > 5
+    gap = point_triangle_distance(q[over], q[torso]).min()
+    margin = sim.config.cloth.self_contact_margin
+    assert gap > 0.7 * margin, f"layers {gap * 1000:.1f} mm apart, contact margin {margin} m"
+    assert metrics.coverage(q, top) < 0.95
+
+
+def test_observation_traces_vertices(sim):
+    sim.reset()
+    first = sim.observe(500, seed=0)
+    q0 = sim.positions()
+    sim.drop(height=0.6, seed=1)
+    second = sim.observe(500, seed=0)
+    q1 = sim.positions()
+    for w, g in enumerate(sim.garments):  # one world here
+        for obs, q in ((first[w], q0[w]), (second[w], q1[w])):
+            assert obs.points.shape == (500, 3) and obs.vertex_ids.shape == (500,)
+            assert obs.visible.shape == (len(g.vertices),) and obs.mask.shape == (96, 96)
+            near = np.linalg.norm(obs.points - q[obs.vertex_ids], axis=1)
+            assert np.percentile(near, 95) < 1.2 * g.edge_length
+        both = np.intersect1d(first[w].vertex_ids, second[w].vertex_ids)
+        assert len(both) > 10  # the same vertex seen in both states carries the same id
+        assert set(first[w].vertex_ids) != set(second[w].vertex_ids)
+
+
+def test_invalid_pick_is_reported_per_world(two_worlds):
+    sim = two_worlds
+    sim.reset()
+    q = sim.positions()
+    pick = np.stack([q[0][[5]], q[1][[5]] + [0.0, 0.0, 0.5]])  # world 1: 0.5 m above its cloth
+    place = pick + [0.1, 0.0, 0.0]
+    results = sim.pick_place(pick, place, settle=False)
+    assert results[0].valid
+    assert not results[1].valid and "from the cloth" in results[1].reason
+    assert np.allclose(sim.positions()[1], q[1], atol=0.01)  # world 1 was not touched
+    with pytest.raises(ValueError, match=r"pick must have shape \(W=2, A, 3\)"):
+        sim.pick_place(np.zeros((3, 1, 3)), np.zeros((3, 1, 3)))
+    with pytest.raises(ValueError, match="NaN"):
+        sim.pick_place(np.full((2, 1, 3), np.nan), np.zeros((2, 1, 3)))
+
+
+def test_diverging_world_is_flagged_and_others_go_on(two_worlds):
+    sim = two_worlds
+    sim.reset()
+    qd = sim._state_0.particle_qd.numpy().copy()
+    start, end = sim._starts[1], sim._starts[2]
+    qd[start:end] = 1.0e5  # world 1 blows up
+    sim._state_0.particle_qd.assign(qd)
+    sim.settle(max_frames=3)
+    assert sim.diverged.tolist() == [False, True]
+    q = sim.positions()
+    assert np.all(np.isfinite(q[1]))
+    results = sim.drop(height=0.2, seed=0, settle=False)
+    assert results[0].valid
+    assert not results[1].valid and "world 1 diverged" in results[1].reason
+    sim.reset()
+    assert not sim.diverged.any()
+
+
+def test_hang_on_the_rack():
+    g = make_garment("tops", seed=4, resolution="tiny", sleeve_length=0.3)
+    sim = GarmentSim([g], config=cpu_config(rack={"rod_height": 0.8, "rod_y": 0.3}))
+    q = sim.positions()[0]
+    pick = q[[g.keypoints["neck_back_center"]]][None]
+    results = sim.hang(pick)
+    assert results[0].valid, results
+    rack = sim.config.rack
+    check = metrics.hang_check(
+        sim.positions()[0],
+        rod_start=(-rack.rod_length / 2, rack.rod_y, rack.rod_height),
+        rod_end=(rack.rod_length / 2, rack.rod_y, rack.rod_height),
+        rod_radius=rack.rod_radius,
+    )
+    assert check.success, check.reason
+    with pytest.raises(ValueError, match="rack"):
+        GarmentSim([g], config=cpu_config()).hang(pick)
+
+
+def test_config_errors():
+    with pytest.raises(ValueError, match=r"unknown sim.cloth setting\(s\) \['stiffness'\]"):
+        SimConfig.from_dict({"cloth": {"stiffness": 1.0}})
+    with pytest.raises(ValueError, match="fps"):
+        SimConfig(fps=0)
+    with pytest.raises(ValueError, match="at least one garment"):
+        GarmentSim([])
+    assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
