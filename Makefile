@@ -8,7 +8,7 @@ CATEGORY ?= tops
 ARGS ?=
 STAMP := $(VENV)/.ugm-setup
 
-.PHONY: setup test test-all lint format train garments clean bench-garments
+.PHONY: setup test test-all lint format train garments clean bench-garments bench-sim
 
 setup: $(STAMP)
 
@@ -44,3 +44,6 @@ clean:
 
 bench-garments: setup  ## ms per procedural garment, per category and resolution
 	$(BIN)/python -m ugm.garments.bench
+
+bench-sim: setup  ## simulator speed on this machine's device (GPU if there is one)
+	$(BIN)/python -m ugm.sim.bench

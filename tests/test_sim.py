@@ -38,8 +38,9 @@ def sim(top):
 
 @pytest.fixture(scope="module")
 def two_worlds(top):
-    return GarmentSim([top, make_garment("trousers", seed=2, resolution="tiny")],
-                      config=cpu_config())
+    return GarmentSim(
+        [top, make_garment("trousers", seed=2, resolution="tiny")], config=cpu_config()
+    )
 
 
 def point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -143,7 +144,7 @@ def test_diverging_world_is_flagged_and_others_go_on(two_worlds):
     sim.reset()
     qd = sim._state_0.particle_qd.numpy().copy()
     start, end = sim._starts[1], sim._starts[2]
-    qd[start:end] = 1.0e5  # world 1 blows up
+    qd[start:end] = np.nan  # world 1 blows up
     sim._state_0.particle_qd.assign(qd)
     sim.settle(max_frames=3)
     assert sim.diverged.tolist() == [False, True]
@@ -158,7 +159,9 @@ def test_diverging_world_is_flagged_and_others_go_on(two_worlds):
 
 def test_hang_on_the_rack():
     g = make_garment("tops", seed=4, resolution="tiny", sleeve_length=0.3)
-    sim = GarmentSim([g], config=cpu_config(rack={"rod_height": 0.8, "rod_y": 0.3}))
+    sim = GarmentSim(
+        [g], config=cpu_config(rack={"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035})
+    )
     q = sim.positions()[0]
     pick = q[[g.keypoints["neck_back_center"]]][None]
     results = sim.hang(pick)

@@ -30,6 +30,7 @@ def drive_grasped(
 
 
 @wp.kernel
-def advance_frame(frame: wp.array[wp.int32], last: int):
-    if frame[0] < last:
+def advance_frame(frame: wp.array[wp.int32], last: wp.array[wp.int32]):
+    """Moves the gripper paths on by one frame, stopping at the last one."""
+    if frame[0] < last[0]:
         frame[0] = frame[0] + 1

@@ -78,6 +78,9 @@ class GripperConfig:
 class RackConfig:
     """A hanging rack: a vertical post and a horizontal rod, both capsules.
 
+    The cloth meets colliders with its particles (mesh vertices), so the rod must be thicker
+    than the gaps between them: radius + particle radius above half the mesh edge length.
+
     Attributes:
         rod_height: height of the rod's axis above the table, m.
         rod_y: y of the rod's axis, m (the rod runs along x, centred on x = 0).
@@ -87,7 +90,7 @@ class RackConfig:
     rod_height: float = 1.1
     rod_y: float = 0.45
     rod_length: float = 1.0
-    rod_radius: float = 0.015
+    rod_radius: float = 0.02
     post_radius: float = 0.02
 
 
@@ -124,8 +127,16 @@ class SimConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self):
-        positive = ("scale", "fps", "substeps", "iterations", "world_spacing", "settle_speed",
-                    "settle_frames", "explode_speed")
+        positive = (
+            "scale",
+            "fps",
+            "substeps",
+            "iterations",
+            "world_spacing",
+            "settle_speed",
+            "settle_frames",
+            "explode_speed",
+        )
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"sim config {name}={getattr(self, name)!r} must be > 0")
@@ -147,8 +158,12 @@ class SimConfig:
         """Builds a config from nested plain values (e.g. a Hydra ``sim`` group); unknown keys
         raise ValueError naming them and the valid ones."""
         values = dict(values or {})
-        nested = {"cloth": ClothConfig, "gripper": GripperConfig, "rack": RackConfig,
-                  "camera": CameraConfig}
+        nested = {
+            "cloth": ClothConfig,
+            "gripper": GripperConfig,
+            "rack": RackConfig,
+            "camera": CameraConfig,
+        }
         out = {}
         for key, value in values.items():
             if key in nested:

@@ -15,10 +15,10 @@ __all__ = [
     "HangResult",
     "coverage",
     "coverage_area",
-    "surface_samples",
     "hang_check",
     "keypoint_distances",
     "mask_iou",
+    "surface_samples",
 ]
 
 SOFTGYM_RADIUS = 0.00625  # SoftGym's cloth particle radius, m
@@ -102,8 +102,9 @@ def coverage(
     _check_garment_positions(positions, garment)
     flat_edges = garment.vertices[garment.faces] - garment.vertices[np.roll(garment.faces, 1, 1)]
     n = max(1, int(np.ceil(np.linalg.norm(flat_edges, axis=-1).max() / max(radius, 1e-6))))
-    flat = coverage_area(surface_samples(garment.vertices, garment.faces, n), radius=radius,
-                         grid=grid)
+    flat = coverage_area(
+        surface_samples(garment.vertices, garment.faces, n), radius=radius, grid=grid
+    )
     if flat <= 0.0:
         raise ValueError(f"{garment!r} covers no area at radius {radius} m, grid {grid}")
     now = coverage_area(surface_samples(positions, garment.faces, n), radius=radius, grid=grid)

@@ -32,6 +32,7 @@ _DETECTION = {  # when in a step self-contact detection runs
     "twice": newton.solvers.SolverBase.CollisionFrequencyType.PRE_POST_INIT,
 }
 _MAX_ARMS = 2
+_MAX_PATH_FRAMES = 4096  # longest gripper path of one primitive, frames
 
 
 @dataclass
@@ -69,8 +70,10 @@ class GarmentSim:
         S = cfg.scale
         cols = math.ceil(math.sqrt(self.world_count))
         self.world_offsets = np.array(
-            [[(w % cols) * cfg.world_spacing, (w // cols) * cfg.world_spacing, 0.0]
-             for w in range(self.world_count)]
+            [
+                [(w % cols) * cfg.world_spacing, (w // cols) * cfg.world_spacing, 0.0]
+                for w in range(self.world_count)
+            ]
         )
         sizes = [len(g.vertices) for g in self.garments]
         self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
@@ -88,11 +91,19 @@ class GarmentSim:
             builder.begin_world()
             pts = (self._rest[w] + self.world_offsets[w]) * S
             builder.add_cloth_mesh(
-                pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), scale=1.0,
-                vel=wp.vec3(0.0, 0.0, 0.0), vertices=[wp.vec3(*p) for p in pts],
-                indices=g.faces.reshape(-1).tolist(), density=c.density,
-                tri_ke=c.stretch_ke, tri_ka=c.shear_ka, tri_kd=c.stretch_kd,
-                edge_ke=c.bend_ke, edge_kd=c.bend_kd, particle_radius=c.particle_radius * S,
+                pos=wp.vec3(0.0, 0.0, 0.0),
+                rot=wp.quat_identity(),
+                scale=1.0,
+                vel=wp.vec3(0.0, 0.0, 0.0),
+                vertices=[wp.vec3(*p) for p in pts],
+                indices=g.faces.reshape(-1).tolist(),
+                density=c.density,
+                tri_ke=c.stretch_ke,
+                tri_ka=c.shear_ka,
+                tri_kd=c.stretch_kd,
+                edge_ke=c.bend_ke,
+                edge_kd=c.bend_kd,
+                particle_radius=c.particle_radius * S,
             )
             if cfg.rack is not None:
                 self._add_rack(builder, self.world_offsets[w])
@@ -121,8 +132,16 @@ class GarmentSim:
         P = self.model.particle_count
         self._grasp_slot = wp.full(P, -1, dtype=wp.int32, device=self.device)
         self._grasp_offset = wp.zeros(P, dtype=wp.vec3, device=self.device)
-        self._path = wp.zeros((2, self.world_count * _MAX_ARMS), dtype=wp.vec3, device=self.device)
+        self._path = wp.zeros(
+            (_MAX_PATH_FRAMES + 1, self.world_count * _MAX_ARMS), dtype=wp.vec3, device=self.device
+        )
         self._frame = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self._last_frame = wp.zeros(1, dtype=wp.int32, device=self.device)
+        # On a GPU one frame of substeps is captured once as a CUDA graph and replayed (every
+        # array it touches keeps its address); with an odd substep count the state swap would
+        # not line up, so such a config steps without a graph.
+        self._graphs: dict[bool, object] = {}
+        self._use_graphs = wp.get_device(self.device).is_cuda and cfg.substeps % 2 == 0
         self.diverged = np.zeros(self.world_count, dtype=bool)
         self._diverged_reason = [""] * self.world_count
         self._camera: TopDownCamera | None = None
@@ -132,7 +151,9 @@ class GarmentSim:
     def reset(self) -> None:
         """Every garment back to its flat rest state, at rest, released, healthy."""
         S = self.config.scale
-        q = np.concatenate([(r + o) * S for r, o in zip(self._rest, self.world_offsets, strict=True)])
+        q = np.concatenate(
+            [(r + o) * S for r, o in zip(self._rest, self.world_offsets, strict=True)]
+        )
         for state in (self._state_0, self._state_1):
             state.particle_q.assign(q.astype(np.float32))
             state.particle_qd.zero_()
@@ -173,8 +194,15 @@ class GarmentSim:
                 return frame + 1
         return limit
 
-    def pick_place(self, pick, place, *, lift_height: float | None = None,
-                   speed: float | None = None, settle: bool = True) -> list[ActionResult]:
+    def pick_place(
+        self,
+        pick,
+        place,
+        *,
+        lift_height: float | None = None,
+        speed: float | None = None,
+        settle: bool = True,
+    ) -> list[ActionResult]:
         """Grasp at ``pick``, lift, carry over to ``place``, lower, release, settle.
 
         Args:
@@ -190,8 +218,15 @@ class GarmentSim:
         waypoints = [pick, _with_z(pick, top), _with_z(place, top), place]
         return self._grasp_move_release(pick, waypoints, speed=speed, settle=settle)
 
-    def fling(self, pick, *, height: float | None = None, swing: float = 0.35,
-              speed: float = 1.6, settle: bool = True) -> list[ActionResult]:
+    def fling(
+        self,
+        pick,
+        *,
+        height: float | None = None,
+        swing: float = 0.35,
+        speed: float = 1.6,
+        settle: bool = True,
+    ) -> list[ActionResult]:
         """Two-arm fling: grasp both points, lift, stretch the cloth between them until taut,
         swing forward, then back and down so the garment lands spread out; release, settle.
 
@@ -225,7 +260,9 @@ class GarmentSim:
         speeds = [self.config.gripper.speed, self.config.gripper.speed, speed, speed]
         return self._grasp_move_release(pick, waypoints, speed=speeds, settle=settle)
 
-    def drop(self, *, height: float = 1.0, seed: int = 0, settle: bool = True) -> list[ActionResult]:
+    def drop(
+        self, *, height: float = 1.0, seed: int = 0, settle: bool = True
+    ) -> list[ActionResult]:
         """Lift each garment by a random top-surface point to ``height`` (m above the table),
         release it, let it fall and settle."""
         q = self.positions()
@@ -236,8 +273,9 @@ class GarmentSim:
             pick[w, 0] = q[w][rng.choice(top)]
         up = _with_z(pick, np.full(pick.shape[:2] + (1,), height))
         fall = math.ceil(2.0 * math.sqrt(2.0 * height / 9.81) * self.config.fps)  # with margin
-        return self._grasp_move_release(pick, [pick, up, up], speed=None, settle=settle,
-                                        extra_settle_frames=fall)
+        return self._grasp_move_release(
+            pick, [pick, up, up], speed=None, settle=settle, extra_settle_frames=fall
+        )
 
     def random_deform(self, k: int, *, seed: int = 0, settle: bool = True) -> list[ActionResult]:
         """``k`` random one-arm pick-and-place moves per world, as in the paper's self-play:
@@ -257,7 +295,9 @@ class GarmentSim:
                     place[w, 0, :2] = q[w][rng.choice(far), :2]
                 else:
                     angle, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.1, 0.5)
-                    place[w, 0, :2] = pick[w, 0, :2] + dist * np.array([np.cos(angle), np.sin(angle)])
+                    place[w, 0, :2] = pick[w, 0, :2] + dist * np.array(
+                        [np.cos(angle), np.sin(angle)]
+                    )
                 place[w, 0, 2] = self.config.cloth.particle_radius
             for w, r in enumerate(self.pick_place(pick, place, settle=settle)):
                 results[w].frames += r.frames
@@ -265,13 +305,17 @@ class GarmentSim:
                     results[w] = ActionResult(False, f"move {move}: {r.reason}", results[w].frames)
         return results
 
-    def hang(self, pick, *, clearance: float = 0.2, settle: bool = True) -> list[ActionResult]:
-        """Hang on the rack: grasp, lift above the rod, carry over it, lower behind it, release,
-        settle. Needs ``config.rack``.
+    def hang(
+        self, pick, *, clearance: float = 0.15, drape: float = 0.4, settle: bool = True
+    ) -> list[ActionResult]:
+        """Hang on the rack: grasp, lift above the rod, carry over it, lower behind it until
+        about ``drape`` of the garment's length hangs behind, release, settle. Needs
+        ``config.rack``.
 
         Args:
             pick: (W, A, 3) grasp points, m.
             clearance: how far above the rod the grasped points pass, m.
+            drape: fraction of each garment's flat length (along y) lowered behind the rod.
         """
         rack = self.config.rack
         if rack is None:
@@ -280,24 +324,32 @@ class GarmentSim:
         over = rack.rod_height + rack.rod_radius + clearance
         above = _with_z(pick, np.full(pick.shape[:2] + (1,), over))
         beyond = above.copy()
-        beyond[..., 1] = rack.rod_y + 0.12
-        lowered = _with_z(beyond, np.full(pick.shape[:2] + (1,), rack.rod_height - 0.05))
-        return self._grasp_move_release(pick, [pick, above, beyond, lowered], speed=None,
-                                        settle=settle)
+        beyond[..., 1] = rack.rod_y + rack.rod_radius + 0.06
+        length = np.array([np.ptp(g.vertices[:, 1]) for g in self.garments])
+        low = rack.rod_height - drape * length
+        lowered = _with_z(beyond, np.broadcast_to(low[:, None, None], pick.shape[:2] + (1,)))
+        return self._grasp_move_release(
+            pick, [pick, above, beyond, lowered], speed=None, settle=settle
+        )
 
     # ----------------------------------------------------------------------- internals
     def _add_rack(self, builder, offset: np.ndarray) -> None:
         rack, S = self.config.rack, self.config.scale
         x0 = offset[0] - rack.rod_length / 2
-        post = wp.transform(wp.vec3(*(np.array([x0, offset[1] + rack.rod_y, rack.rod_height / 2]) * S)),
-                            wp.quat_identity())
-        builder.add_shape_capsule(-1, xform=post, radius=rack.post_radius * S,
-                                  half_height=rack.rod_height / 2 * S)
+        post = wp.transform(
+            wp.vec3(*(np.array([x0, offset[1] + rack.rod_y, rack.rod_height / 2]) * S)),
+            wp.quat_identity(),
+        )
+        builder.add_shape_capsule(
+            -1, xform=post, radius=rack.post_radius * S, half_height=rack.rod_height / 2 * S
+        )
         along_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), math.pi / 2)
-        rod = wp.transform(wp.vec3(*(np.array([offset[0], offset[1] + rack.rod_y, rack.rod_height]) * S)),
-                           along_x)
-        builder.add_shape_capsule(-1, xform=rod, radius=rack.rod_radius * S,
-                                  half_height=rack.rod_length / 2 * S)
+        rod = wp.transform(
+            wp.vec3(*(np.array([offset[0], offset[1] + rack.rod_y, rack.rod_height]) * S)), along_x
+        )
+        builder.add_shape_capsule(
+            -1, xform=rod, radius=rack.rod_radius * S, half_height=rack.rod_length / 2 * S
+        )
 
     def _lowered_onto_cloth(self, pick: np.ndarray, place: np.ndarray) -> np.ndarray:
         """``place`` with its height raised where cloth lies under it: a gripper lowers the
@@ -309,7 +361,9 @@ class GarmentSim:
         for w in range(self.world_count):
             carried = np.zeros(len(q[w]), dtype=bool)
             for a in range(pick.shape[1]):
-                carried |= np.linalg.norm(q[w][:, :2] - pick[w, a, :2], axis=1) <= 2 * g.grasp_radius
+                carried |= (
+                    np.linalg.norm(q[w][:, :2] - pick[w, a, :2], axis=1) <= 2 * g.grasp_radius
+                )
             for a in range(place.shape[1]):
                 below = ~carried & (
                     np.linalg.norm(q[w][:, :2] - place[w, a, :2], axis=1) <= g.grasp_radius
@@ -321,10 +375,16 @@ class GarmentSim:
 
     def _points(self, value, name: str, *, arms: int | None = None) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
-        want = f"(W={self.world_count}, A, 3)" if arms is None else f"({self.world_count}, {arms}, 3)"
-        if arr.ndim != 3 or arr.shape[0] != self.world_count or arr.shape[2] != 3 or not (
-            1 <= arr.shape[1] <= _MAX_ARMS
-        ) or (arms is not None and arr.shape[1] != arms):
+        want = (
+            f"(W={self.world_count}, A, 3)" if arms is None else f"({self.world_count}, {arms}, 3)"
+        )
+        if (
+            arr.ndim != 3
+            or arr.shape[0] != self.world_count
+            or arr.shape[2] != 3
+            or not (1 <= arr.shape[1] <= _MAX_ARMS)
+            or (arms is not None and arr.shape[1] != arms)
+        ):
             raise ValueError(f"{name} must have shape {want} with A = 1 or 2, got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} holds NaN or infinite values")
@@ -346,13 +406,15 @@ class GarmentSim:
                     break
         return valid, reasons
 
-    def _grasp_move_release(self, pick, waypoints, *, speed, settle,
-                            extra_settle_frames: int = 0) -> list[ActionResult]:
+    def _grasp_move_release(
+        self, pick, waypoints, *, speed, settle, extra_settle_frames: int = 0
+    ) -> list[ActionResult]:
         cfg, S = self.config, self.config.scale
         q = self.positions()
         valid, reasons = self._pick_validity(pick, q)
-        path = _sample_path(waypoints, speed if speed is not None else cfg.gripper.speed,
-                            cfg.frame_dt)  # (F + 1, W, A, 3)
+        path = _sample_path(
+            waypoints, speed if speed is not None else cfg.gripper.speed, cfg.frame_dt
+        )  # (F + 1, W, A, 3)
         frames = len(path) - 1
         slot = np.full(self.model.particle_count, -1, dtype=np.int32)
         offset = np.zeros((self.model.particle_count, 3), dtype=np.float32)
@@ -361,10 +423,19 @@ class GarmentSim:
                 ids = self._grasped(q[w], pick[w, a], self.garments[w].edge_length)
                 slot[self._starts[w] + ids] = w * _MAX_ARMS + a
                 offset[self._starts[w] + ids] = (q[w][ids] - pick[w, a]) * S
+        if frames > _MAX_PATH_FRAMES:
+            raise ValueError(
+                f"the gripper path takes {frames} frames, more than {_MAX_PATH_FRAMES}"
+            )
         # gripper paths in the shared scene, internal units: (F + 1, W * MAX_ARMS, 3)
-        scene_path = np.zeros((frames + 1, self.world_count, _MAX_ARMS, 3), dtype=np.float32)
-        scene_path[:, :, : pick.shape[1]] = (path + self.world_offsets[None, :, None]) * S
-        self._path = wp.array(scene_path.reshape(frames + 1, -1), dtype=wp.vec3, device=self.device)
+        scene_path = np.zeros(
+            (_MAX_PATH_FRAMES + 1, self.world_count, _MAX_ARMS, 3), dtype=np.float32
+        )
+        scene_path[: frames + 1, :, : pick.shape[1]] = (
+            path + self.world_offsets[None, :, None]
+        ) * S
+        self._path.assign(scene_path.reshape(_MAX_PATH_FRAMES + 1, -1))
+        self._last_frame.fill_(frames - 1)
         self._grasp_slot.assign(slot)
         self._grasp_offset.assign(offset)
         flags = self.model.particle_flags.numpy().copy()
@@ -372,7 +443,7 @@ class GarmentSim:
         self.model.particle_flags.assign(flags)
         self._frame.zero_()
         for _ in range(frames):
-            self._step_frame(driving=True, last=frames)
+            self._step_frame(driving=True)
         flags = self.model.particle_flags.numpy().copy()  # release
         flags[slot >= 0] |= _ACTIVE
         self.model.particle_flags.assign(flags)
@@ -400,7 +471,21 @@ class GarmentSim:
         top = q[near, 2].max()
         return near[q[near, 2] >= top - g.grasp_depth]
 
-    def _step_frame(self, *, driving: bool = False, last: int = 0) -> None:
+    def _step_frame(self, *, driving: bool = False) -> None:
+        """One frame of substeps (grippers driven along their paths when ``driving``), then the
+        per-world health check."""
+        if self._use_graphs:
+            if driving not in self._graphs:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._simulate_frame(driving)
+                self._graphs[driving] = capture.graph
+            wp.capture_launch(self._graphs[driving])
+        else:
+            self._simulate_frame(driving)
+        self.frames_simulated += 1
+        self._check_health()
+
+    def _simulate_frame(self, driving: bool) -> None:
         cfg = self.config
         dt = cfg.frame_dt / cfg.substeps
         for k in range(cfg.substeps):
@@ -408,24 +493,35 @@ class GarmentSim:
             self.solver.step(self._state_0, self._state_1, self._control, None, dt)
             if driving:
                 wp.launch(
-                    _kernels.drive_grasped, dim=self.model.particle_count,
-                    inputs=[self._grasp_slot, self._grasp_offset, self._path, self._frame,
-                            (k + 1) / cfg.substeps, cfg.frame_dt,
-                            self._state_1.particle_q, self._state_1.particle_qd],
+                    _kernels.drive_grasped,
+                    dim=self.model.particle_count,
+                    inputs=[
+                        self._grasp_slot,
+                        self._grasp_offset,
+                        self._path,
+                        self._frame,
+                        (k + 1) / cfg.substeps,
+                        cfg.frame_dt,
+                        self._state_1.particle_q,
+                        self._state_1.particle_qd,
+                    ],
                     device=self.device,
                 )
             self._state_0, self._state_1 = self._state_1, self._state_0
         if driving:
-            wp.launch(_kernels.advance_frame, dim=1, inputs=[self._frame, last - 1],
-                      device=self.device)
-        self.frames_simulated += 1
-        self._check_health()
+            wp.launch(
+                _kernels.advance_frame,
+                dim=1,
+                inputs=[self._frame, self._last_frame],
+                device=self.device,
+            )
 
     def _max_speeds(self) -> np.ndarray:
         qd = self._state_0.particle_qd.numpy()
         speed = np.linalg.norm(qd, axis=1) / self.config.scale
-        return np.array([speed[self._starts[w] : self._starts[w + 1]].max()
-                         for w in range(self.world_count)])
+        return np.array(
+            [speed[self._starts[w] : self._starts[w + 1]].max() for w in range(self.world_count)]
+        )
 
     def _check_health(self) -> None:
         """Flags worlds whose state went NaN or whose particles exceed ``explode_speed``; a
