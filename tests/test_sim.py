@@ -186,3 +186,31 @@ def test_config_errors():
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
+
+
+@pytest.mark.slow
+def test_fling_spreads_a_crumpled_top(top):
+    sim = GarmentSim([top], config=cpu_config())
+    sim.random_deform(2, seed=0)
+    before = metrics.coverage(sim.positions()[0], top)
+    q = sim.positions()[0]
+    pick = q[[top.keypoints["left_shoulder"], top.keypoints["right_shoulder"]]][None]
+    results = sim.fling(pick)
+    assert results[0].valid, results
+    after = metrics.coverage(sim.positions()[0], top)
+    assert np.all(np.isfinite(sim.positions()[0]))
+    assert after > before or after > 0.7, (before, after)
+
+
+@pytest.mark.slow
+def test_two_arm_pick_place(top):
+    sim = GarmentSim([top], config=cpu_config())
+    q = sim.positions()[0]
+    kp = top.keypoints
+    pick = q[[kp["left_hem_corner"], kp["right_hem_corner"]]][None]
+    place = q[[kp["left_shoulder"], kp["right_shoulder"]]][None].copy()
+    results = sim.pick_place(pick, place)
+    assert results[0].valid, results
+    q = sim.positions()[0]
+    for a, b in (("left_hem_corner", "left_shoulder"), ("right_hem_corner", "right_shoulder")):
+        assert np.linalg.norm(q[kp[a], :2] - q[kp[b], :2]) < 0.12  # folded bottom up

@@ -420,7 +420,7 @@ class GarmentSim:
         offset = np.zeros((self.model.particle_count, 3), dtype=np.float32)
         for w in np.flatnonzero(valid):
             for a in range(pick.shape[1]):
-                ids = self._grasped(q[w], pick[w, a], self.garments[w].edge_length)
+                ids = self._grasped(q[w], pick[w, a], self._grasp_radius(w))
                 slot[self._starts[w] + ids] = w * _MAX_ARMS + a
                 offset[self._starts[w] + ids] = (q[w][ids] - pick[w, a]) * S
         if frames > _MAX_PATH_FRAMES:
@@ -459,12 +459,15 @@ class GarmentSim:
                 results.append(ActionResult(bool(valid[w]), reasons[w], total))
         return results
 
-    def _grasped(self, q: np.ndarray, point: np.ndarray, edge_length: float) -> np.ndarray:
-        """Particle ids a gripper at ``point`` attaches: within ``grasp_radius`` (at least 1.1
-        edge lengths) horizontally, the topmost first (within ``grasp_depth`` of the highest);
-        at least the nearest one."""
+    def _grasp_radius(self, w: int) -> float:
+        """The gripper's reach in world ``w``, m: ``grasp_radius``, or 1.1 edge lengths on a
+        coarser mesh (so that a single particle never carries the garment)."""
+        return max(self.config.gripper.grasp_radius, 1.1 * self.garments[w].edge_length)
+
+    def _grasped(self, q: np.ndarray, point: np.ndarray, radius: float) -> np.ndarray:
+        """Particle ids a gripper at ``point`` attaches: within ``radius`` horizontally, the
+        topmost first (within ``grasp_depth`` of the highest); at least the nearest one."""
         g = self.config.gripper
-        radius = max(g.grasp_radius, 1.1 * edge_length)
         near = np.flatnonzero(np.linalg.norm(q[:, :2] - point[:2], axis=1) <= radius)
         if len(near) == 0:
             return np.array([int(np.argmin(np.linalg.norm(q - point, axis=1)))])
