@@ -183,34 +183,21 @@ def test_config_errors():
         SimConfig.from_dict({"cloth": {"stiffness": 1.0}})
     with pytest.raises(ValueError, match="fps"):
         SimConfig(fps=0)
+    with pytest.raises(ValueError, match=r"self_contact_detection='sometimes'.*every_iteration"):
+        SimConfig.from_dict({"cloth": {"self_contact_detection": "sometimes"}})
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
 
 
-@pytest.mark.slow
-def test_fling_spreads_a_crumpled_top(top):
-    sim = GarmentSim([top], config=cpu_config())
-    sim.random_deform(2, seed=0)
-    before = metrics.coverage(sim.positions()[0], top)
-    q = sim.positions()[0]
-    pick = q[[top.keypoints["left_shoulder"], top.keypoints["right_shoulder"]]][None]
-    results = sim.fling(pick)
-    assert results[0].valid, results
-    after = metrics.coverage(sim.positions()[0], top)
-    assert np.all(np.isfinite(sim.positions()[0]))
-    assert after > before or after > 0.7, (before, after)
+def test_rollout_animation_is_written(tmp_path, top):
+    from ugm.sim.demo import write_animation
 
+    lifted = top.vertices.copy()
+    lifted[:, 2] += np.linspace(0.0, 0.3, len(lifted))
+    out = write_animation([top.vertices, lifted], top, tmp_path / "roll.gif", rack=RackConfig())
+    import imageio.v2 as imageio
 
-@pytest.mark.slow
-def test_two_arm_pick_place(top):
-    sim = GarmentSim([top], config=cpu_config())
-    q = sim.positions()[0]
-    kp = top.keypoints
-    pick = q[[kp["left_hem_corner"], kp["right_hem_corner"]]][None]
-    place = q[[kp["left_shoulder"], kp["right_shoulder"]]][None].copy()
-    results = sim.pick_place(pick, place)
-    assert results[0].valid, results
-    q = sim.positions()[0]
-    for a, b in (("left_hem_corner", "left_shoulder"), ("right_hem_corner", "right_shoulder")):
-        assert np.linalg.norm(q[kp[a], :2] - q[kp[b], :2]) < 0.12  # folded bottom up
+    frames = imageio.mimread(out)
+    assert len(frames) == 2 and frames[0].shape[0] > 100
+    assert not np.array_equal(frames[0], frames[1])

@@ -30,6 +30,7 @@ _SELF_CONTACT = newton.solvers.SolverBase.CollisionSlot.SOFT_SELF_CONTACT
 _DETECTION = {  # when in a step self-contact detection runs
     "once": newton.solvers.SolverBase.CollisionFrequencyType.PRE_INIT,
     "twice": newton.solvers.SolverBase.CollisionFrequencyType.PRE_POST_INIT,
+    "every_iteration": newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS,
 }
 _MAX_ARMS = 2
 _MAX_PATH_FRAMES = 4096  # longest gripper path of one primitive, frames
@@ -124,6 +125,7 @@ class GarmentSim:
             particle_self_contact_gap=c.self_contact_gap * S,
             collision_pipeline=pipeline,
             collision_frequency_type={_SELF_CONTACT: _DETECTION[c.self_contact_detection]},
+            collision_frequency={_SELF_CONTACT: 1},
         )
         self._state_0, self._state_1 = self.model.state(), self.model.state()
         self._control = self.model.control()
@@ -228,7 +230,8 @@ class GarmentSim:
         settle: bool = True,
     ) -> list[ActionResult]:
         """Two-arm fling: grasp both points, lift, stretch the cloth between them until taut,
-        swing forward, then back and down so the garment lands spread out; release, settle.
+        swing forward (towards the side of the grasp line where most of the cloth lies), then
+        back and down so the garment lands spread out; release, settle.
 
         Args:
             pick: (W, 2, 3) grasp points, m.
@@ -249,8 +252,10 @@ class GarmentSim:
             # taut: the grippers as far apart as the grasped points are on the flat cloth
             ids = [int(np.argmin(np.linalg.norm(q[w] - p, axis=1))) for p in pick[w]]
             width = min(0.95 * float(np.linalg.norm(np.subtract(*g.vertices[ids, :2]))), 1.3)
+            # fling towards where the cloth lies now: it then lands spread out over its old
+            # place with the face that was up still up
             ahead = np.array([-axis[1], axis[0]])
-            ahead = ahead if ahead[1] >= 0 else -ahead  # fling towards +y
+            ahead = ahead if ahead @ (q[w][:, :2].mean(axis=0) - mid) >= 0 else -ahead
             ends = [mid - axis * width / 2, mid + axis * width / 2]
             lifted.append([[*pick[w, a, :2], h] for a in range(2)])
             spread.append([[*ends[a], h] for a in range(2)])
