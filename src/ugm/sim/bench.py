@@ -35,8 +35,7 @@ def bench(worlds: int, *, device: str, resolution, frames: int, samples: bool) -
     sim.settle(max_frames=2)  # compile and capture
     _sync(device)
     start = time.perf_counter()
-    for _ in range(frames):
-        sim._step_frame()
+    sim.step(frames)
     _sync(device)
     seconds = time.perf_counter() - start
     substeps = frames * cfg.substeps / seconds

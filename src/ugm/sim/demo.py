@@ -40,14 +40,12 @@ def record(sim, action: str, *, every: int = 2, seed: int = 0) -> tuple[list[np.
     """Runs ``action`` on world 0 of ``sim``, keeping world 0's positions every ``every``
     frames. Returns the frames (each (V, 3) metres) and the action's results."""
     frames: list[np.ndarray] = [sim.positions()[0]]
-    step = sim._step_frame
 
-    def recording_step(**kwargs):
-        step(**kwargs)
+    def keep(sim) -> None:
         if sim.frames_simulated % every == 0:
             frames.append(sim.positions()[0])
 
-    sim._step_frame = recording_step
+    sim.frame_callbacks.append(keep)
     try:
         g, q = sim.garments[0], sim.positions()[0]
         kp = g.keypoints
@@ -69,7 +67,7 @@ def record(sim, action: str, *, every: int = 2, seed: int = 0) -> tuple[list[np.
             place = q[[kp[target]]][None].copy()
             results = sim.pick_place(q[[kp[name]]][None], place)
     finally:
-        sim._step_frame = step
+        sim.frame_callbacks.remove(keep)
     frames.append(sim.positions()[0])
     return frames, results
 

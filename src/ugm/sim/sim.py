@@ -148,6 +148,8 @@ class GarmentSim:
         self._diverged_reason = [""] * self.world_count
         self._camera: TopDownCamera | None = None
         self.frames_simulated = 0
+        self.frame_callbacks: list = []
+        """Called as ``callback(sim)`` after every simulated frame (e.g. to record a rollout)."""
 
     # ----------------------------------------------------------------------------- state
     def reset(self) -> None:
@@ -185,6 +187,11 @@ class GarmentSim:
         return self._camera.observe(self.positions(), faces, n_points, seed=seed)
 
     # ------------------------------------------------------------------------ primitives
+    def step(self, frames: int = 1) -> None:
+        """Advances every world by ``frames`` frames, grippers released."""
+        for _ in range(frames):
+            self._step_frame()
+
     def settle(self, *, max_frames: int | None = None) -> int:
         """Steps until every healthy world's particles are slower than ``settle_speed`` (or
         ``max_frames``, default ``config.settle_frames``); returns the frames stepped."""
@@ -492,6 +499,8 @@ class GarmentSim:
             self._simulate_frame(driving)
         self.frames_simulated += 1
         self._check_health()
+        for callback in self.frame_callbacks:
+            callback(self)
 
     def _simulate_frame(self, driving: bool) -> None:
         cfg = self.config

@@ -47,7 +47,7 @@ def _mirror_all(outline: Outline, left_names: list[str]) -> list[str]:
     return right
 
 
-def _upper_points(s: dict[str, float]) -> tuple[np.ndarray, ...]:
+def upper_points(s: dict[str, float]) -> tuple[np.ndarray, ...]:
     """Left neck side, shoulder tip, armpit, cuff top and cuff bottom (metres)."""
     neck_side = np.array([s["neck_width"] / 2, 0.0])
     shoulder = np.array([s["shoulder_width"] / 2, -s["shoulder_drop"]])
@@ -60,7 +60,7 @@ def _upper_points(s: dict[str, float]) -> tuple[np.ndarray, ...]:
 def upper_body(s: dict[str, float], *, dress: bool) -> Outline:
     """Outline of a top (``dress=False``) or a dress."""
     top = Outline({}, {})
-    neck_side, shoulder, armpit, cuff_top, cuff_bottom = _upper_points(s)
+    neck_side, shoulder, armpit, cuff_top, cuff_bottom = upper_points(s)
 
     # Body side, from the hem corner up to the armpit (a dress passes the waist).
     if dress:
@@ -145,7 +145,7 @@ def part_labels(category: str, s: dict[str, float], xy: np.ndarray) -> np.ndarra
         return np.where(leg, 1 + side, 0)
     labels = np.zeros(len(xy), dtype=np.int64)
     if s["sleeve_length"] > 0.0:  # the sleeve is the quad armpit, cuff bottom, cuff top, shoulder
-        _, shoulder, armpit, cuff_top, cuff_bottom = _upper_points(s)
+        _, shoulder, armpit, cuff_top, cuff_bottom = upper_points(s)
         quad = shapely.Polygon([armpit, cuff_bottom, cuff_top, shoulder])
         sleeve = shapely.contains_xy(quad.buffer(1e-6), x, y)
         labels[sleeve] = PART_NAMES[category].index("left_sleeve") + side[sleeve]

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ugm.garments._src.patterns import upper_points
+
 
 @dataclass(frozen=True)
 class ShapeParam:
@@ -114,28 +116,21 @@ Rule = tuple[str, Callable[[dict[str, float]], bool]]
 
 def _underside(s: dict[str, float]) -> np.ndarray:
     """(2,) the sleeve underside, from the armpit to the cuff bottom, metres."""
-    a = np.array([np.cos(s["sleeve_angle"]), -np.sin(s["sleeve_angle"])])
-    cuff_bottom = (
-        np.array([s["shoulder_width"] / 2, -s["shoulder_drop"]])
-        + s["sleeve_length"] * a
-        + s["cuff_width"] * np.array([a[1], -a[0]])
-    )
-    armpit = np.array([s["chest_width"] / 2, -s["shoulder_drop"] - s["armhole_depth"]])
+    _, _, armpit, _, cuff_bottom = upper_points(s)
     return cuff_bottom - armpit
 
 
 def _root_width(s: dict[str, float]) -> float:
     """Distance from the armpit to the line of the sleeve top, metres."""
-    d = np.array([np.cos(s["sleeve_angle"]), -np.sin(s["sleeve_angle"])])
-    shoulder = np.array([s["shoulder_width"] / 2, -s["shoulder_drop"]])
-    armpit = np.array([s["chest_width"] / 2, -s["shoulder_drop"] - s["armhole_depth"]])
+    _, shoulder, armpit, cuff_top, _ = upper_points(s)
+    d = (cuff_top - shoulder) / max(s["sleeve_length"], 1e-9)
     rel = armpit - shoulder
     return float(abs(d[0] * rel[1] - d[1] * rel[0]))
 
 
 def _sleeve_fits(s: dict[str, float]) -> bool:
-    root = np.hypot((s["chest_width"] - s["shoulder_width"]) / 2, s["armhole_depth"])
-    return s["sleeve_length"] == 0.0 or s["cuff_width"] <= 0.95 * root
+    _, shoulder, armpit, _, _ = upper_points(s)
+    return s["sleeve_length"] == 0.0 or s["cuff_width"] <= 0.95 * np.linalg.norm(armpit - shoulder)
 
 
 _UPPER_RULES: list[Rule] = [
