@@ -9,7 +9,5 @@ fps: 30
 substeps: 10
 iterations: 4
 settle_frames: 20
-cloth:
-  self_contact_detection: once
 gripper:
   speed: 1.2

@@ -32,10 +32,8 @@ class ClothConfig:
             truncation), so this also caps the cloth's speed at that distance per substep:
             0.42 x 1.5 cm at 600 substeps/s is 3.8 m/s, enough for a fall from 0.7 m.
         self_contact_detection: ``"twice"`` per step (before and after the solver's
-            initialisation, Newton's default), ``"once"`` (before it; faster, a little less
-            safe against tunnelling) or ``"every_iteration"`` (before each VBD iteration: the
-            truncation budget renews every iteration, so contact-dense cloth moves faster per
-            step, at the cost of one detection per iteration).
+            initialisation, Newton's default) or ``"once"`` (before it; about 10% faster on
+            the CPU, but seen to leave a tangled garment pinned in mid-air after a fling).
         contact_ke, contact_kd, friction: cloth-table, cloth-rack and self-contact response.
     """
 
@@ -143,10 +141,10 @@ class SimConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"sim config {name}={getattr(self, name)!r} must be > 0")
         c = self.cloth
-        if c.self_contact_detection not in ("once", "twice", "every_iteration"):
+        if c.self_contact_detection not in ("once", "twice"):
             raise ValueError(
                 f"sim config cloth.self_contact_detection={c.self_contact_detection!r}: "
-                "valid are 'once', 'twice', 'every_iteration'"
+                "valid are 'once', 'twice'"
             )
         if c.self_contact_margin <= 0 or c.particle_radius <= 0:
             raise ValueError("sim config cloth.self_contact_margin and particle_radius must be > 0")

@@ -30,7 +30,6 @@ _SELF_CONTACT = newton.solvers.SolverBase.CollisionSlot.SOFT_SELF_CONTACT
 _DETECTION = {  # when in a step self-contact detection runs
     "once": newton.solvers.SolverBase.CollisionFrequencyType.PRE_INIT,
     "twice": newton.solvers.SolverBase.CollisionFrequencyType.PRE_POST_INIT,
-    "every_iteration": newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS,
 }
 _MAX_ARMS = 2
 _MAX_PATH_FRAMES = 4096  # longest gripper path of one primitive, frames
@@ -125,7 +124,6 @@ class GarmentSim:
             particle_self_contact_gap=c.self_contact_gap * S,
             collision_pipeline=pipeline,
             collision_frequency_type={_SELF_CONTACT: _DETECTION[c.self_contact_detection]},
-            collision_frequency={_SELF_CONTACT: 1},
         )
         self._state_0, self._state_1 = self.model.state(), self.model.state()
         self._control = self.model.control()
@@ -318,7 +316,7 @@ class GarmentSim:
         return results
 
     def hang(
-        self, pick, *, clearance: float = 0.15, drape: float = 0.4, settle: bool = True
+        self, pick, *, clearance: float = 0.15, drape: float = 0.5, settle: bool = True
     ) -> list[ActionResult]:
         """Hang on the rack: grasp, lift above the rod, carry over it, lower behind it until
         about ``drape`` of the garment's length hangs behind, release, settle. Needs
