@@ -11,6 +11,7 @@ z up); internally the solver runs at centimetre scale and the worlds sit side by
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -63,8 +64,10 @@ class GarmentSim:
         if not garments:
             raise ValueError("GarmentSim needs at least one garment")
         cfg = config if isinstance(config, SimConfig) else SimConfig.from_dict(config)
+        if device is not None:
+            cfg = dataclasses.replace(cfg, device=device)
         self.config = cfg
-        self.device = device or cfg.device
+        self.device = cfg.device
         self.garments = list(garments)
         self.world_count = len(self.garments)
         S = cfg.scale
@@ -77,10 +80,13 @@ class GarmentSim:
         )
         sizes = [len(g.vertices) for g in self.garments]
         self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        self._rest = [
-            g.vertices.astype(np.float64) + [0.0, 0.0, cfg.cloth.particle_radius]
-            for g in self.garments
-        ]
+        # every world's flat rest state in the shared scene, internal units: (P, 3)
+        self._scene_rest = np.concatenate(
+            [
+                (g.vertices.astype(np.float64) + [0.0, 0.0, cfg.cloth.particle_radius] + o) * S
+                for g, o in zip(self.garments, self.world_offsets, strict=True)
+            ]
+        ).astype(np.float32)
 
         builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
         c = cfg.cloth
@@ -89,7 +95,7 @@ class GarmentSim:
         builder.default_shape_cfg.mu = c.friction
         for w, g in enumerate(self.garments):
             builder.begin_world()
-            pts = (self._rest[w] + self.world_offsets[w]) * S
+            pts = self._scene_rest[self._starts[w] : self._starts[w + 1]]
             builder.add_cloth_mesh(
                 pos=wp.vec3(0.0, 0.0, 0.0),
                 rot=wp.quat_identity(),
@@ -143,6 +149,7 @@ class GarmentSim:
         self._graphs: dict[bool, object] = {}
         self._use_graphs = wp.get_device(self.device).is_cuda and cfg.substeps % 2 == 0
         self.diverged = np.zeros(self.world_count, dtype=bool)
+        self._speeds = np.zeros(self.world_count)  # largest particle speed per world, m/s
         self._diverged_reason = [""] * self.world_count
         self._camera: TopDownCamera | None = None
         self.frames_simulated = 0
@@ -152,12 +159,8 @@ class GarmentSim:
     # ----------------------------------------------------------------------------- state
     def reset(self) -> None:
         """Every garment back to its flat rest state, at rest, released, healthy."""
-        S = self.config.scale
-        q = np.concatenate(
-            [(r + o) * S for r, o in zip(self._rest, self.world_offsets, strict=True)]
-        )
         for state in (self._state_0, self._state_1):
-            state.particle_q.assign(q.astype(np.float32))
+            state.particle_q.assign(self._scene_rest)
             state.particle_qd.zero_()
         self.model.particle_flags.assign(self._flags_rest)
         self._grasp_slot.fill_(-1)
@@ -196,8 +199,7 @@ class GarmentSim:
         limit = self.config.settle_frames if max_frames is None else max_frames
         for frame in range(limit):
             self._step_frame()
-            speeds = self._max_speeds()
-            if np.all(speeds[~self.diverged] < self.config.settle_speed):
+            if np.all(self._speeds[~self.diverged] < self.config.settle_speed):
                 return frame + 1
         return limit
 
@@ -531,35 +533,31 @@ class GarmentSim:
                 device=self.device,
             )
 
-    def _max_speeds(self) -> np.ndarray:
-        qd = self._state_0.particle_qd.numpy()
-        speed = np.linalg.norm(qd, axis=1) / self.config.scale
-        return np.array(
-            [speed[self._starts[w] : self._starts[w + 1]].max() for w in range(self.world_count)]
-        )
-
     def _check_health(self) -> None:
-        """Flags worlds whose state went NaN or whose particles exceed ``explode_speed``; a
-        flagged world goes back to its flat state and its particles stop, so the others go on."""
+        """Keeps each world's largest particle speed (m/s) in ``self._speeds`` and flags worlds
+        whose state went NaN or whose particles exceed ``explode_speed``; a flagged world goes
+        back to its flat state and its particles stop, so the others go on."""
         q = self._state_0.particle_q.numpy()
         qd = self._state_0.particle_qd.numpy()
         speed = np.linalg.norm(qd, axis=1) / self.config.scale
-        for w in np.flatnonzero(~self.diverged):
+        for w in range(self.world_count):
             sl = slice(self._starts[w], self._starts[w + 1])
+            self._speeds[w] = 0.0 if self.diverged[w] else speed[sl].max()
+            if self.diverged[w]:
+                continue
             bad_value = not (np.all(np.isfinite(q[sl])) and np.all(np.isfinite(qd[sl])))
-            too_fast = not bad_value and speed[sl].max() > self.config.explode_speed
+            too_fast = not bad_value and self._speeds[w] > self.config.explode_speed
             if bad_value or too_fast:
-                what = "NaN state" if bad_value else f"speed {speed[sl].max():.1f} m/s"
+                what = "NaN state" if bad_value else f"speed {self._speeds[w]:.1f} m/s"
                 self._freeze(w, f"world {w} diverged ({what}) at frame {self.frames_simulated}")
+                self._speeds[w] = 0.0
 
     def _freeze(self, w: int, reason: str) -> None:
-        S = self.config.scale
         sl = slice(int(self._starts[w]), int(self._starts[w + 1]))
-        rest = ((self._rest[w] + self.world_offsets[w]) * S).astype(np.float32)
         for state in (self._state_0, self._state_1):
             q = state.particle_q.numpy().copy()
             qd = state.particle_qd.numpy().copy()
-            q[sl], qd[sl] = rest, 0.0
+            q[sl], qd[sl] = self._scene_rest[sl], 0.0
             state.particle_q.assign(q)
             state.particle_qd.assign(qd)
         flags = self.model.particle_flags.numpy().copy()

@@ -125,7 +125,7 @@ def _turns_deg(points: np.ndarray) -> np.ndarray:
     return np.abs((np.diff(heading) + 180.0) % 360.0 - 180.0)
 
 
-def _edge_length(category: str, outline: Outline, resolution: str | float) -> float:
+def _edge_length(outline: Outline, resolution: str | float) -> float:
     if isinstance(resolution, str):
         if resolution not in RESOLUTIONS:
             raise ValueError(
@@ -146,7 +146,7 @@ def _edge_length(category: str, outline: Outline, resolution: str | float) -> fl
 
 def _build(category, seed, shape, resolution, layer_gap, canonical: _Canonical) -> Garment:
     outline = build_outline(category, shape)
-    h = _edge_length(category, outline, resolution)
+    h = _edge_length(outline, resolution)
     shell = mesh_outline(outline, h)
     while resolution == "tiny" and len(shell.xy) > 500:
         h *= 1.08
