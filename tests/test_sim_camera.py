@@ -60,6 +60,19 @@ def test_points_lie_on_the_mesh(flat, garment):
     assert np.mean(garment.layer[flat.vertex_ids] == 1) > 0.8
 
 
+def test_barycentrics_rebuild_the_points(camera, garment):
+    moved = garment.vertices * [1.0, 1.0, 1.0] + [0.0, 0.0, 0.2]
+    moved[:, 0] += 0.3 * moved[:, 1] ** 2  # bend it so a rigid map would not do
+    (obs,) = camera.observe([moved], [garment.faces], N_POINTS, seed=3)
+    corners = garment.faces[obs.face_ids]  # (N, 3)
+    assert obs.barycentrics.shape == (N_POINTS, 3) and obs.face_ids.dtype == np.int64
+    assert np.all(obs.barycentrics >= -1e-5) and np.allclose(obs.barycentrics.sum(1), 1, atol=1e-5)
+    rebuilt = (obs.barycentrics[:, :, None] * moved[corners]).sum(1)
+    assert np.abs(rebuilt - obs.points).max() < 1e-4
+    heaviest = corners[np.arange(N_POINTS), obs.barycentrics.argmax(1)]
+    assert np.array_equal(heaviest, obs.vertex_ids)
+
+
 def test_depth_is_height_minus_z(camera, flat):
     uv = camera.project(flat.points)
     rows, cols = np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)

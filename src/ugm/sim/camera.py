@@ -94,6 +94,11 @@ class Observation:
         depth: (H, W) float32 depth along the optical axis (``height - z``), metres; ``inf``
             where the pixel sees no cloth. Carries the depth noise, if any.
         mask: (H, W) bool, True where the pixel's ray hits cloth.
+        face_ids: (N,) int64 the mesh triangle each point lies on.
+        barycentrics: (N, 3) float32 the point's weights on that triangle's three vertices
+            (in the order of ``faces[face_ids]``), so ``(barycentrics[:, :, None] *
+            vertices[faces[face_ids]]).sum(1)`` is the same surface place in any other state
+            of the mesh, the flat rest state included.
     """
 
     points: np.ndarray
@@ -101,6 +106,8 @@ class Observation:
     visible: np.ndarray
     depth: np.ndarray
     mask: np.ndarray
+    face_ids: np.ndarray
+    barycentrics: np.ndarray
 
 
 @wp.kernel
@@ -300,6 +307,8 @@ class TopDownCamera:
             visible=self._visible(mesh, points),
             depth=depth.reshape(res, res),
             mask=mask.reshape(res, res),
+            face_ids=face[pixels].astype(np.int64),
+            barycentrics=bary[pixels].astype(np.float32),
         )
 
     def _mesh(self, world: int, points: np.ndarray, tris: np.ndarray) -> _MeshEntry:
