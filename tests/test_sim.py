@@ -89,6 +89,8 @@ def test_fold_sleeve_onto_body_keeps_layers_apart(sim, top):
     place[..., 2] = 0.01
     results = sim.pick_place(pick, place)
     assert results[0].valid, results
+    np.testing.assert_allclose(results[0].pick, pick[0], atol=1e-6)  # the action is reported
+    assert results[0].place.shape == (1, 3)
     q = sim.positions()[0]
     assert np.linalg.norm(q[kp["left_sleeve_end"], :2] - place[0, 0, :2]) < 0.1
     sleeve = np.flatnonzero(top.parts == top.part_names.index("left_sleeve"))

@@ -4,3 +4,22 @@ garments:
   train: 64
   val: 8
   test: 8
+# How the simulator deforms each garment from flat (ugm.data.SelfPlayConfig); each state after
+# a move is one sample, the flat state is sample 0.
+selfplay:
+  states: 20            # moves per garment (the paper: ~20 single-arm pick-and-place moves)
+  points: 10000         # observed points per state (top-down partial cloud)
+  drop_probability: 0.1 # a move is a drop instead of a pick-and-place
+  drop_height: [0.3, 0.6]  # m
+  worlds: 64            # garments simulated at once (one Newton world each)
+  workers: 1            # processes; on the CPU one per core (Warp runs one thread each)
+  seed: 0
+# Training pairs (ugm.data.PairConfig).
+pairs:
+  points: 10000         # points per cloud fed to the network (subsampled from the stored ones)
+  positives: 20         # correspondences per pair
+  negatives: 150        # negatives per positive, uniform over the other cloud
+  object_fraction: 0.5  # cross-object pairs among all pairs (the rest cross-deformation)
+  match_tolerance: 0.005  # m, on the flat garment: a point's true match lies this close
+batch_size: 32          # pairs per batch
+num_workers: 2          # DataLoader worker processes

@@ -5,6 +5,7 @@
 defaults:
   - default
   - _self_
+device: cpu
 fps: 30
 substeps: 10
 iterations: 4

@@ -1,6 +1,6 @@
 # The shared simulator (ugm.sim.SimConfig). Lengths m, speeds m/s; cloth coefficients are
 # Newton VBD's own numbers at its centimetre working scale.
-device: cpu            # cuda:0 on a GPU
+device: auto           # the first GPU if there is one, else cpu
 fps: 60
 substeps: 10
 iterations: 10

@@ -10,15 +10,14 @@ training and evaluation as those parts of ugm land.
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-log = logging.getLogger("ugm.train")
+from ugm.data.generate import CONF_DIR
 
-CONF_DIR = Path(os.environ.get("UGM_CONF", Path(__file__).resolve().parents[2] / "conf"))
+log = logging.getLogger("ugm.train")
 
 
 def run(cfg: DictConfig, run_dir: Path) -> dict:

@@ -1,5 +1,17 @@
-"""Training data: the garment set of a category (and, with the simulator, self-play shards)."""
+"""Training data: the garment set of a category, its self-play shards and training pairs."""
 
 from ugm.data.garment_set import SPLITS, GarmentSet, make_garment_set
+from ugm.data.generate import prepare_data
+from ugm.data.selfplay import SelfPlayConfig, SelfPlaySet, generate_selfplay
+from ugm.data.shards import Shard
 
-__all__ = ["SPLITS", "GarmentSet", "make_garment_set"]
+__all__ = [
+    "SPLITS",
+    "GarmentSet",
+    "SelfPlayConfig",
+    "SelfPlaySet",
+    "Shard",
+    "generate_selfplay",
+    "make_garment_set",
+    "prepare_data",
+]

@@ -8,14 +8,13 @@ run resumes where it stopped.
 
 from __future__ import annotations
 
-import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
+from ugm._atomic import write_json
 from ugm.garments import Garment, make_garment
 
 SPLITS = ("train", "val", "test")
@@ -70,17 +69,10 @@ def make_garment_set(
         make_garment(category, seed=seed, resolution=resolution, layer_gap=layer_gap).save(
             _path(directory, seed)
         )
-    _write_json(directory / "set.json", {"category": category, "seeds": seeds})
+    write_json(directory / "set.json", {"category": category, "seeds": seeds})
     splits = {split: [_path(directory, s) for s in seeds[split]] for split in SPLITS}
     return GarmentSet(category, directory, splits)
 
 
 def _path(directory: Path, seed: int) -> Path:
     return directory / f"{seed:06d}.npz"
-
-
-def _write_json(path: Path, obj) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f, indent=1)
-    os.replace(tmp, path)

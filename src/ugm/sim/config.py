@@ -99,7 +99,7 @@ class SimConfig:
     """Everything the simulator reads.
 
     Attributes:
-        device: Warp device, ``"cpu"`` or ``"cuda:0"``.
+        device: Warp device, ``"cpu"``, ``"cuda:0"`` or ``"auto"`` (a GPU if there is one).
         scale: internal units per metre (100: Newton VBD runs at centimetre scale).
         fps: frames per second; primitives and settling count in frames.
         substeps: solver steps per frame.

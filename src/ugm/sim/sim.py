@@ -44,11 +44,15 @@ class ActionResult:
         valid: the action ran; False when it was refused or the world diverged.
         reason: why not, e.g. ``"arm 0 pick point is 0.31 m from the cloth"``.
         frames: frames simulated for it (including settling).
+        pick: (A, 3) float32 where each arm grasped, m (``None`` if nothing was grasped).
+        place: (A, 3) float32 where each arm released, m (the end of the gripper path).
     """
 
     valid: bool
     reason: str = ""
     frames: int = 0
+    pick: np.ndarray | None = None
+    place: np.ndarray | None = None
 
 
 class GarmentSim:
@@ -56,7 +60,8 @@ class GarmentSim:
 
     Args:
         garments: the garments, one world each.
-        device: Warp device (``"cpu"``, ``"cuda:0"``); overrides ``config.device``.
+        device: Warp device (``"cpu"``, ``"cuda:0"``, or ``"auto"``: the first GPU if there is
+            one); overrides ``config.device``.
         config: a ``SimConfig`` or its plain-dict form (e.g. the Hydra ``sim`` group).
     """
 
@@ -66,6 +71,8 @@ class GarmentSim:
         cfg = config if isinstance(config, SimConfig) else SimConfig.from_dict(config)
         if device is not None:
             cfg = dataclasses.replace(cfg, device=device)
+        if cfg.device == "auto":
+            cfg = dataclasses.replace(cfg, device="cuda:0" if wp.is_cuda_available() else "cpu")
         self.config = cfg
         self.device = cfg.device
         self.garments = list(garments)
@@ -312,9 +319,13 @@ class GarmentSim:
                     )
                 place[w, 0, 2] = self.config.cloth.particle_radius
             for w, r in enumerate(self.pick_place(pick, place, settle=settle)):
-                results[w].frames += r.frames
-                if not r.valid and results[w].valid:
-                    results[w] = ActionResult(False, f"move {move}: {r.reason}", results[w].frames)
+                frames = results[w].frames + r.frames
+                if not results[w].valid:
+                    results[w].frames = frames
+                elif not r.valid:
+                    results[w] = ActionResult(False, f"move {move}: {r.reason}", frames)
+                else:  # the last move's points
+                    results[w] = dataclasses.replace(r, frames=frames)
         return results
 
     def hang(
@@ -467,8 +478,17 @@ class GarmentSim:
         for w in range(self.world_count):
             if self.diverged[w]:
                 results.append(ActionResult(False, self._diverged_reason[w], total))
+            elif not valid[w]:
+                results.append(ActionResult(False, reasons[w], total))
             else:
-                results.append(ActionResult(bool(valid[w]), reasons[w], total))
+                results.append(
+                    ActionResult(
+                        True,
+                        frames=total,
+                        pick=pick[w].astype(np.float32),
+                        place=path[-1, w].astype(np.float32),
+                    )
+                )
         return results
 
     def _grasp_radius(self, w: int) -> float:

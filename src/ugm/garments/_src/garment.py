@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
+
+from ugm._atomic import save_npz
 
 FORMAT_VERSION = 1
 
@@ -66,9 +67,9 @@ class Garment:
             f"faces={len(self.faces)}, edge_length={self.edge_length:.4f})"
         )
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Writes the garment to ``path`` (.npz, no pickle), atomically."""
-        path = Path(path)
+    def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        """The garment as plain arrays (its metadata as one JSON string), keys ``prefix + name``;
+        the inverse of :meth:`from_arrays`. Used by :meth:`save` and by self-play shards."""
         meta = {
             "format_version": FORMAT_VERSION,
             "category": self.category,
@@ -79,17 +80,28 @@ class Garment:
             "edge_length": self.edge_length,
             "layer_gap": self.layer_gap,
         }
-        arrays = {name: getattr(self, name) for name in self._ARRAYS}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(f, meta=np.array(json.dumps(meta)), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        arrays = {prefix + name: getattr(self, name) for name in self._ARRAYS}
+        return {prefix + "meta": np.array(json.dumps(meta)), **arrays}
+
+    @classmethod
+    def from_arrays(cls, data, prefix: str = "", *, source: str = "arrays") -> Garment:
+        """Rebuilds a garment from :meth:`to_arrays` output (or an open .npz); ``source`` names
+        it in errors."""
+        missing = {prefix + k for k in ("meta", *cls._ARRAYS)} - set(data.keys())
+        if missing:
+            raise ValueError(f"{source} is not a garment file: missing {sorted(missing)}")
+        meta = json.loads(str(data[prefix + "meta"]))
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"{source} has garment format {meta.get('format_version')!r}, "
+                f"this ugm reads {FORMAT_VERSION}"
+            )
+        meta.pop("format_version")
+        return cls(**meta, **{name: np.asarray(data[prefix + name]) for name in cls._ARRAYS})
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Writes the garment to ``path`` (.npz, no pickle), atomically."""
+        return save_npz(path, self.to_arrays())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Garment:
@@ -98,18 +110,7 @@ class Garment:
         if not path.is_file():
             raise FileNotFoundError(f"garment file {str(path)!r} does not exist")
         with np.load(path, allow_pickle=False) as data:
-            missing = {"meta", *cls._ARRAYS} - set(data.files)
-            if missing:
-                raise ValueError(f"{str(path)!r} is not a garment file: missing {sorted(missing)}")
-            meta = json.loads(str(data["meta"]))
-            arrays = {name: data[name] for name in cls._ARRAYS}
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"{str(path)!r} has garment format {meta.get('format_version')!r}, "
-                f"this ugm reads {FORMAT_VERSION}"
-            )
-        meta.pop("format_version")
-        return cls(**meta, **arrays)
+            return cls.from_arrays(data, source=repr(str(path)))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Garment):

@@ -1,0 +1,80 @@
+"""``ugm-generate``: a category's garments and their self-play shards, driven by Hydra.
+
+    ugm-generate category=tops garments=200 states=20
+    ugm-generate category=dress experiment=cpu
+    ugm-generate -m category=tops data.selfplay.seed=0,1   # Hydra multirun (any launcher)
+
+``ugm-train`` runs the same stage first, so this is for making data ahead of training (e.g. on
+many machines). Everything is cached by its config and resumes after an interruption.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from ugm.data.garment_set import GarmentSet, make_garment_set
+from ugm.data.selfplay import SelfPlayConfig, SelfPlaySet, generate_selfplay
+
+log = logging.getLogger("ugm.data")
+
+CONF_DIR = Path(os.environ.get("UGM_CONF", Path(__file__).resolve().parents[3] / "conf"))
+
+
+def prepare_data(cfg: DictConfig, *, progress: bool = True) -> tuple[GarmentSet, SelfPlaySet]:
+    """The garment set and the self-play shards the config asks for, made if missing.
+
+    Reads ``cfg.category``, ``cfg.data`` (``garments``, ``selfplay``), ``cfg.sim`` and
+    ``cfg.paths.data_dir``; an optional top-level ``garments`` / ``states`` overrides the
+    train garment count / the moves per garment.
+    """
+    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
+    if cfg.get("garments") is not None:
+        counts["train"] = cfg.garments
+    garment_set = make_garment_set(
+        cfg.category.name,
+        counts,
+        root=Path(cfg.paths.data_dir) / "garments",
+        resolution=cfg.category.resolution,
+        layer_gap=cfg.category.layer_gap,
+        progress=progress,
+    )
+    selfplay = OmegaConf.to_container(cfg.data.selfplay, resolve=True)
+    if cfg.get("states") is not None:
+        selfplay["states"] = cfg.states
+    config = SelfPlayConfig.from_dict(selfplay)
+    sim_config = OmegaConf.to_container(cfg.sim, resolve=True)
+    data = generate_selfplay(
+        garment_set,
+        root=Path(cfg.paths.data_dir) / "selfplay",
+        sim_config=sim_config,
+        config=config,
+        progress=progress,
+    )
+    log.info(
+        "self-play data: %s (%s garments; %d states each)",
+        data.directory,
+        ", ".join(f"{k} {len(v)}" for k, v in data.splits.items()),
+        config.states + 1,
+    )
+    return garment_set, data
+
+
+def main() -> None:
+    import hydra
+
+    if not (CONF_DIR / "generate.yaml").is_file():
+        raise SystemExit(f"ugm-generate: no config at {CONF_DIR}/generate.yaml (set UGM_CONF)")
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="generate", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        prepare_data(cfg)
+
+    _main()
+
+
+if __name__ == "__main__":
+    main()

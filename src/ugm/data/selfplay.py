@@ -1,0 +1,203 @@
+"""Self-play data: the simulator deforms each garment from flat by random moves, the camera looks.
+
+Per garment, state 0 is the flat garment and each later state follows one move from the state
+before it: a random one-arm pick-and-place of a keypoint (``GarmentSim.random_deform``, the
+paper's self-play) or, with probability ``drop_probability``, a drop from a random height. After
+every move the top-down camera records the garment. One shard per garment (``ugm.data.shards``).
+
+Garments are simulated ``worlds`` at a time in one ``GarmentSim`` (on a GPU, many), and on the
+CPU ``workers`` processes share the garments (Warp runs one CPU thread per process). A shard is
+written atomically when its garment is done; a rerun skips garments whose shard exists.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ugm._atomic import write_json
+from ugm.data.garment_set import SPLITS, GarmentSet
+from ugm.data.shards import Shard
+from ugm.garments import Garment
+
+log = logging.getLogger("ugm.data")
+
+
+@dataclass(frozen=True)
+class SelfPlayConfig:
+    """How self-play deforms and observes each garment.
+
+    Attributes:
+        states: moves per garment; the shard holds ``states + 1`` states (the flat one first).
+        points: observed points per state.
+        drop_probability: chance that a move is a drop instead of a pick-and-place.
+        drop_height: (low, high) drop heights, m.
+        worlds: garments simulated at once in one simulator.
+        workers: processes (each with its own simulator); use 1 on a GPU.
+        seed: base seed of the moves and the camera sampling.
+    """
+
+    states: int = 20
+    points: int = 10000
+    drop_probability: float = 0.1
+    drop_height: tuple[float, float] = (0.3, 0.6)
+    worlds: int = 1
+    workers: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("states", "points", "worlds", "workers"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"self-play {name} must be an int >= 1, got {value!r}")
+        if not 0.0 <= self.drop_probability <= 1.0:
+            raise ValueError(
+                f"self-play drop_probability must be in [0, 1], got {self.drop_probability}"
+            )
+        low, high = self.drop_height
+        if not 0.0 < low <= high:
+            raise ValueError(
+                f"self-play drop_height must be (low, high) with 0 < low <= high, got {self.drop_height}"
+            )
+
+    @classmethod
+    def from_dict(cls, values: dict) -> SelfPlayConfig:
+        names = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"unknown self-play setting(s) {unknown}: valid are {sorted(names)}")
+        values = dict(values)
+        if "drop_height" in values:
+            values["drop_height"] = tuple(values["drop_height"])
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class SelfPlaySet:
+    """Shard paths of a category, by split (the garment set's split)."""
+
+    directory: Path
+    splits: dict[str, list[Path]]
+
+    def load(self, split: str) -> list[Shard]:
+        if split not in self.splits:
+            raise ValueError(f"unknown split {split!r}: valid are {list(self.splits)}")
+        return [Shard.load(path) for path in self.splits[split]]
+
+
+def generate_selfplay(
+    garment_set: GarmentSet,
+    *,
+    root: str | os.PathLike,
+    sim_config: dict,
+    config: SelfPlayConfig,
+    splits: tuple[str, ...] = SPLITS,
+    progress: bool = True,
+) -> SelfPlaySet:
+    """Makes (or finds) one shard per garment of ``garment_set`` under ``root``.
+
+    The shard directory is named by a hash of everything that shapes the data (the garment
+    set, ``sim_config`` less its device, ``config`` less worlds and workers), so changing any of
+    it makes a new data set and rerunning the same one resumes it.
+
+    Args:
+        garment_set: the garments (``ugm.data.make_garment_set``).
+        root: cache directory of self-play data sets.
+        sim_config: the simulator settings (the Hydra ``sim`` group as plain dicts).
+        config: how to deform and observe.
+        splits: which splits to generate.
+        progress: show a progress bar (garments/s).
+    """
+    shaping = {
+        "garments": garment_set.directory.name,
+        "sim": {k: v for k, v in sim_config.items() if k != "device"},
+        "selfplay": {k: v for k, v in asdict(config).items() if k not in ("worlds", "workers")},
+    }
+    digest = hashlib.sha1(json.dumps(shaping, sort_keys=True).encode()).hexdigest()[:10]
+    directory = Path(root) / f"{garment_set.directory.name}-{digest}"
+    write_json(directory / "config.json", shaping)
+    shard_splits = {
+        split: [directory / split / path.name for path in garment_set.splits[split]]
+        for split in splits
+    }
+    todo = [
+        (garment, shard)
+        for split in splits
+        for garment, shard in zip(garment_set.splits[split], shard_splits[split], strict=True)
+        if not shard.exists()
+    ]
+    batches = [todo[i : i + config.worlds] for i in range(0, len(todo), config.worlds)]
+    bar = tqdm(total=len(todo), desc="self-play", unit="garment", disable=not progress)
+    if config.workers == 1 or len(batches) <= 1:
+        for batch in batches:
+            _simulate_batch(batch, sim_config, config)
+            bar.update(len(batch))
+    else:
+        spawn = multiprocessing.get_context("spawn")  # Warp and CUDA do not survive a fork
+        with ProcessPoolExecutor(config.workers, mp_context=spawn) as pool:
+            futures = {pool.submit(_simulate_batch, b, sim_config, config): b for b in batches}
+            for future in as_completed(futures):
+                future.result()
+                bar.update(len(futures[future]))
+    bar.close()
+    return SelfPlaySet(directory, shard_splits)
+
+
+def _simulate_batch(batch: list[tuple[Path, Path]], sim_config: dict, config: SelfPlayConfig):
+    """Runs self-play on one batch of garments in one simulator and writes their shards."""
+    from ugm.sim import GarmentSim  # imported here: worker processes start from scratch
+
+    garments = [Garment.load(garment_path) for garment_path, _ in batch]
+    sim = GarmentSim(garments, config=sim_config)
+    W = len(garments)
+    batch_seed = [config.seed, garments[0].seed]
+    rng = np.random.default_rng(batch_seed)
+    states: list[list[tuple]] = [[] for _ in range(W)]  # per world: (observation, action, kind)
+    alive = np.ones(W, dtype=bool)
+
+    def record(results, kind: str, move: int) -> None:
+        observations = sim.observe(config.points, seed=int(rng.integers(2**31)))
+        positions = sim.positions()
+        for w in range(W):
+            r = results[w] if results is not None else None
+            if r is not None and not r.valid:
+                log.warning("garment %d, move %d (%s): %s", garments[w].seed, move, kind, r.reason)
+                alive[w] &= not sim.diverged[w]
+                continue
+            if not alive[w] or len(observations[w].points) == 0:
+                continue
+            action = np.full((2, 3), np.nan, dtype=np.float32)
+            if r is not None:
+                action[0], action[1] = r.pick[0], r.place[0]
+            states[w].append((observations[w], positions[w], action, kind))
+
+    record(None, "flat", 0)
+    for move in range(1, config.states + 1):
+        if rng.random() < config.drop_probability:
+            height = float(rng.uniform(*config.drop_height))
+            results, kind = sim.drop(height=height, seed=int(rng.integers(2**31))), "drop"
+        else:
+            results, kind = sim.random_deform(1, seed=int(rng.integers(2**31))), "pick_place"
+        record(results, kind, move)
+    for w, (garment, (_, shard_path)) in enumerate(zip(garments, batch, strict=True)):
+        observed = states[w]
+        Shard(
+            garment=garment,
+            points=np.stack([o.points for o, *_ in observed]),
+            vertex_ids=np.stack([o.vertex_ids for o, *_ in observed]),
+            face_ids=np.stack([o.face_ids for o, *_ in observed]),
+            barycentrics=np.stack([o.barycentrics for o, *_ in observed]),
+            visible=np.stack([o.visible for o, *_ in observed]),
+            positions=np.stack([p for _, p, _, _ in observed]),
+            actions=np.stack([a for *_, a, _ in observed]),
+            action_kinds=[k for *_, k in observed],
+        ).save(shard_path)
