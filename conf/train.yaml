@@ -1,6 +1,7 @@
 # ugm-train: the whole pipeline for one garment category.
-#   ugm-train category=tops                 # or: make train CATEGORY=tops
+#   ugm-train category=tops experiment=paper   # or: make train CATEGORY=tops (picks the profile)
 #   ugm-train category=dress experiment=smoke
+#   ugm-train category=tops '~phase.cd'         # ablation w/o CD
 # Stages: garments -> self-play data (simulator) -> correspondence training -> evaluation.
 # Each stage caches its output by its config, so a rerun resumes where the last one stopped.
 defaults:
@@ -17,6 +18,8 @@ defaults:
   - _self_
 
 seed: 0
+resume: auto        # auto: the last checkpoint of an unfinished run with this config; or a path; or null
+profile: null       # set by experiment files: cpu, smoke, paper
 
 hydra:
   run:

@@ -1,9 +1,23 @@
 # @package _global_
-# The CPU profile: the whole run in <= 20 minutes on 2 cores.
+# The CPU profile: the whole run on 2 cores in <= 20 minutes (tiny garments, a short run).
+defaults:
+  - override /sim: cpu
+profile: cpu
+profile_note: 2 CPU cores, tiny garments, <= 20 minutes; use experiment=paper on a GPU
 category:
   resolution: tiny
 data:
-  garments:
-    train: 24
-    val: 4
-    test: 4
+  garments: {train: 8, val: 2, test: 3}
+  selfplay: {states: 4, points: 4096, worlds: 1, workers: 2}
+  pairs: {points: 4096}
+  batch_size: 4
+  num_workers: 0
+trainer:
+  max_steps: 300
+  steps_per_epoch: 100
+  val_pairs: 16
+  eval_pairs: 48
+  checkpoint_every_steps: 50
+  accelerator: cpu
+  precision: "32"
+  log_every_n_steps: 10

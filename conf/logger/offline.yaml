@@ -1,2 +1,5 @@
-# Loggers: wandb in offline mode and CSV, under the run directory (arrive with the learning issue).
-{}
+# Loggers, under the run directory: wandb (offline by default, never asks for a login) and CSV.
+wandb:
+  mode: offline           # online to sync, disabled to skip
+  project: ugm
+csv: true

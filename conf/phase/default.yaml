@@ -1,2 +1,25 @@
-# Training phases CD, CO, C2F, FA (Lightning callbacks); they arrive with the learning issue.
-{}
+# Training phases (ugm.learn.phases), each a Lightning callback adding its loss term while it
+# is active (start/stop: fractions of trainer.max_steps). An ablation drops one:
+#   ugm-train '~phase.cd'    (w/o CD; likewise ~phase.co, ~phase.c2f, ~phase.fa)
+cd:   # cross-deformation InfoNCE (eq. 1)
+  weight: 1.0
+  start: 0.0
+  stop: 1.0
+co:   # cross-object InfoNCE on skeleton points (eq. 2)
+  weight: 1.0
+  start: 0.0
+  stop: 1.0
+c2f:  # coarse-to-fine: online mistakes as distance-weighted negatives (eq. 3)
+  weight: 1.0
+  start: 0.8
+  stop: 1.0
+  alpha: 0.5            # cosine score above which a wrong point counts
+  beta: 0.05            # m on the flat garment beyond which a point is wrong
+  hard_negatives: 150
+fa:   # few-shot adaptation on <= 5 demonstrations' functional points
+  weight: 1.0
+  start: 0.9
+  stop: 1.0
+  demos: 5
+  keypoints: null       # functional point names; null = all the category's keypoints
+  negatives: 150

@@ -1,2 +1,14 @@
-# Lightning Trainer settings; they arrive with the learning issue.
-{}
+# Lightning Trainer and the optimisation (ugm.learn.CorrespondenceLearner).
+max_steps: 40000          # the paper's coarse stage; C2F and FA take the last part (conf/phase)
+steps_per_epoch: 1000     # batches per epoch (pairs are drawn afresh); validation after each
+val_pairs: 64             # fixed validation pairs
+eval_pairs: 200           # held-out test pairs for the final correspondence evaluation
+checkpoint_every_steps: 500
+accelerator: auto
+devices: 1
+strategy: auto
+precision: bf16-mixed     # on a GPU; the CPU profiles use 32
+log_every_n_steps: 50
+lr: 1.0e-3
+weight_decay: 1.0e-5
+temperature: 0.1          # InfoNCE tau

@@ -1,46 +1,192 @@
 """``ugm-train``: the pipeline for one category, driven by the Hydra config in ``conf/``.
 
-    ugm-train category=tops
-    ugm-train category=dress experiment=smoke data.garments.train=16
+    ugm-train category=tops experiment=paper        # on a GPU: the paper's scale
+    ugm-train category=tops experiment=cpu          # 2 CPU cores, <= 20 minutes
+    ugm-train category=dress experiment=smoke       # about a minute
+    ugm-train category=tops '~phase.c2f'            # an ablation: w/o C2F
 
-Stages run in order and cache their outputs: the garment set (here), then self-play data,
-training and evaluation as those parts of ugm land.
+Stages, each cached by its config: garments, self-play data (simulator), correspondence
+training (resumes from the last checkpoint of an unfinished run with the same config), and the
+correspondence evaluation on held-out garments. The run directory gets the checkpoint
+(``model.ckpt``), ``metrics.json``, ``correspondence.png``, ``garments.png`` and the logs
+(wandb offline, CSV).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from ugm._atomic import write_json
 from ugm.data.generate import CONF_DIR
 
 log = logging.getLogger("ugm.train")
+PHASE_TITLES = {"cd": "CD", "co": "CO", "c2f": "C2F", "fa": "FA"}
+
+
+def ablation_name(phases: list[str]) -> str:
+    """``"full"`` with every phase, else ``"w/o CD"`` (etc.) for the phases left out."""
+    missing = [PHASE_TITLES[p] for p in PHASE_TITLES if p not in phases]
+    return "full" if not missing else "w/o " + "+".join(missing)
+
+
+def run_key(cfg: DictConfig) -> str:
+    """A hash of everything that shapes the trained model (not paths, devices or loggers)."""
+    shaping = {
+        k: OmegaConf.to_container(cfg[k], resolve=True)
+        for k in ("category", "data", "model", "phase", "trainer")
+    }
+    shaping["trainer"] = {
+        k: v for k, v in shaping["trainer"].items() if k not in ("accelerator", "devices", "strategy")
+    }
+    shaping["data"] = {k: v for k, v in shaping["data"].items() if k != "num_workers"}
+    shaping["seed"] = cfg.seed
+    return hashlib.sha1(json.dumps(shaping, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def resumable_checkpoint(run_dir: Path, key: str) -> Path | None:
+    """The newest ``last.ckpt`` of an unfinished earlier run with the same key, if any."""
+    found = []
+    for other in run_dir.parent.glob("*/run_key.txt"):
+        candidate = other.parent / "checkpoints" / "last.ckpt"
+        if (
+            other.parent != run_dir
+            and other.read_text().strip() == key
+            and candidate.is_file()
+            and not (other.parent / "model.ckpt").is_file()
+        ):
+            found.append(candidate)
+    return max(found, key=lambda p: p.stat().st_mtime) if found else None
+
+
+def build_phases(cfg: DictConfig) -> list:
+    from ugm.learn.phases import PHASES
+
+    phases = []
+    for name, settings in (cfg.phase or {}).items():
+        if name not in PHASES:
+            raise ValueError(f"unknown phase {name!r} in conf/phase: valid are {list(PHASES)}")
+        if settings is not None:
+            phases.append(PHASES[name](**OmegaConf.to_container(settings, resolve=True)))
+    if not phases:
+        raise ValueError("conf/phase selects no training phase: nothing to train")
+    return phases
 
 
 def run(cfg: DictConfig, run_dir: Path) -> dict:
-    """Runs the pipeline stages that exist; returns what each produced."""
-    from ugm.data import make_garment_set
-    from ugm.garments.cli import draw_grid
+    """Runs every stage; returns what each produced."""
+    import lightning as L
+    import torch
 
-    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
-    garment_set = make_garment_set(
-        cfg.category.name,
-        counts,
-        root=Path(cfg.paths.data_dir) / "garments",
-        resolution=cfg.category.resolution,
-        layer_gap=cfg.category.layer_gap,
+    from ugm.data import prepare_data
+    from ugm.data.datamodule import SelfPlayDataModule
+    from ugm.data.pairs import PairConfig
+    from ugm.garments.cli import draw_grid
+    from ugm.learn import CorrespondenceLearner
+    from ugm.learn.evaluate import (
+        correspondence_picture,
+        evaluate_correspondence,
+        log_eval_run,
+        metrics_table,
     )
-    log.info(
-        "garment set: %s (%s)",
-        garment_set.directory,
-        ", ".join(f"{k} {len(v)}" for k, v in garment_set.splits.items()),
+
+    if cfg.get("profile"):
+        log.info("profile: %s (%s)", cfg.profile, cfg.get("profile_note", ""))
+    elif not torch.cuda.is_available():
+        log.warning("no GPU and no CPU profile: add experiment=cpu for a run that fits 2 cores")
+    L.seed_everything(cfg.seed, workers=True)
+    garment_set, data = prepare_data(cfg)
+    draw_grid(garment_set.load("train")[:9], run_dir / "garments.png")
+
+    t = cfg.trainer
+    pairs = PairConfig.from_dict(OmegaConf.to_container(cfg.data.pairs, resolve=True))
+    datamodule = SelfPlayDataModule(
+        data,
+        pairs,
+        batch_size=cfg.data.batch_size,
+        steps_per_epoch=t.steps_per_epoch,
+        val_pairs=t.val_pairs,
+        num_workers=cfg.data.num_workers,
+        seed=cfg.seed,
     )
-    preview = draw_grid(garment_set.load("train")[:9], run_dir / "garments.png")
-    log.info("garment picture: %s", preview)
-    return {"garment_set": str(garment_set.directory), "garments_png": str(preview)}
+    phases = build_phases(cfg)
+    phase_names = [p.name for p in phases]
+    learner = CorrespondenceLearner(
+        model=OmegaConf.to_container(cfg.model, resolve=True),
+        lr=t.lr,
+        weight_decay=t.weight_decay,
+        temperature=t.temperature,
+        category=cfg.category.name,
+        data=str(data.directory),
+        pairs=OmegaConf.to_container(cfg.data.pairs, resolve=True),
+        phases=phase_names,
+        ablation=ablation_name(phase_names),
+    )
+    key = run_key(cfg)
+    (run_dir / "run_key.txt").write_text(key + "\n")
+    resume = resumable_checkpoint(run_dir, key) if cfg.resume == "auto" else cfg.resume
+    if resume:
+        log.info("resuming from %s", resume)
+    loggers = [L.pytorch.loggers.CSVLogger(run_dir, name="csv")] if cfg.logger.csv else []
+    if cfg.logger.wandb.mode != "disabled":
+        from lightning.pytorch.loggers import WandbLogger
+
+        loggers.append(
+            WandbLogger(
+                project=cfg.logger.wandb.project,
+                save_dir=str(run_dir),
+                offline=cfg.logger.wandb.mode == "offline",
+                job_type="train",
+                config={**OmegaConf.to_container(cfg, resolve=True), "ablation": ablation_name(phase_names)},
+            )
+        )
+    checkpoints = L.pytorch.callbacks.ModelCheckpoint(
+        dirpath=run_dir / "checkpoints", save_last=True, every_n_train_steps=t.checkpoint_every_steps
+    )
+    trainer = L.Trainer(
+        max_steps=t.max_steps,
+        accelerator=t.accelerator,
+        devices=t.devices,
+        strategy=t.strategy,
+        precision=t.precision,
+        log_every_n_steps=t.log_every_n_steps,
+        callbacks=[*phases, checkpoints],
+        logger=loggers,
+        default_root_dir=run_dir,
+        num_sanity_val_steps=0,
+        enable_progress_bar=True,
+    )
+    trainer.fit(learner, datamodule=datamodule, ckpt_path=resume)
+    out = {"garment_set": str(garment_set.directory), "data": str(data.directory)}
+    if not trainer.is_global_zero:
+        return out
+    model_path = run_dir / "model.ckpt"
+    trainer.save_checkpoint(model_path)
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    test = data.load("test")
+    metrics = evaluate_correspondence(
+        learner.model, test, pairs, n_pairs=t.eval_pairs, seed=cfg.seed, device=device
+    )
+    write_json(run_dir / "metrics.json", metrics)
+    picture = correspondence_picture(
+        learner.model, test, run_dir / "correspondence.png", n_points=pairs.points, device=device
+    )
+    if cfg.logger.wandb.mode != "disabled":
+        config = {
+            "category": cfg.category.name,
+            "ckpt": str(model_path),
+            "phases": phase_names,
+            "ablation": ablation_name(phase_names),
+            "split": "test",
+        }
+        log_eval_run(metrics, directory=run_dir, config=config, mode=cfg.logger.wandb.mode)
+    log.info("held-out correspondence (%s):\n%s", ablation_name(phase_names), metrics_table(metrics))
+    return {**out, "ckpt": str(model_path), "metrics": metrics, "picture": str(picture)}
 
 
 def main() -> None:

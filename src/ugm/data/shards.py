@@ -77,12 +77,17 @@ class Shard:
     def num_states(self) -> int:
         return self.points.shape[0]
 
-    def flat_points(self, state: int, index: np.ndarray | None = None) -> np.ndarray:
-        """(N, 3) float32 where the observed points of ``state`` lie on the flat garment, m."""
+    def interpolate(self, values: np.ndarray, state: int, index=None) -> np.ndarray:
+        """(N, C) float32 per-vertex ``values`` (V, C) at the observed points of ``state`` (all,
+        or those at ``index``), from each point's triangle and barycentric weights."""
         face = self.face_ids[state] if index is None else self.face_ids[state, index]
         bary = self.barycentrics[state] if index is None else self.barycentrics[state, index]
-        corners = self.garment.vertices[self.garment.faces[face]]  # (N, 3, 3)
-        return np.einsum("nk,nkd->nd", bary, corners).astype(np.float32)
+        corners = values[self.garment.faces[face]]  # (N, 3, C)
+        return np.einsum("nk,nkc->nc", bary, corners).astype(np.float32)
+
+    def flat_points(self, state: int, index=None) -> np.ndarray:
+        """(N, 3) float32 where the observed points of ``state`` lie on the flat garment, m."""
+        return self.interpolate(self.garment.vertices, state, index)
 
     def save(self, path: str | os.PathLike) -> Path:
         """Writes the shard to ``path`` (.npz, no pickle), atomically."""

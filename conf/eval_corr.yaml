@@ -1,0 +1,17 @@
+# ugm-eval-corr: correspondence quality of a checkpoint on held-out garments.
+#   ugm-eval-corr ckpt=outputs/train/tops/<run>/model.ckpt
+defaults:
+  - paths: default
+  - _self_
+ckpt: ???
+data: null          # self-play directory; null = the one the checkpoint was trained on
+split: test
+pairs: 200          # fixed random pairs (half cross-deformation, half cross-object)
+seed: 0
+device: cpu
+wandb_mode: offline
+hydra:
+  run:
+    dir: ${paths.output_dir}/eval_corr/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

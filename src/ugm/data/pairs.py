@@ -1,0 +1,217 @@
+"""Training pairs: two observed clouds and which of their points correspond.
+
+Cross-deformation (``DEFORM``): one garment in two states. A point's true match is the point of
+the other cloud at the same place on the flat garment (barycentric coordinates make that
+exact): a positive is kept where the other cloud has a point within ``match_tolerance`` of it
+on the flat garment and the point's traced vertex is visible in the other view.
+
+Cross-object (``OBJECT``): two garments of a category, each in some state. Positives are the
+skeleton points: skeleton vertex i of one garment matches skeleton vertex i of the other; each
+is taken to the current state by vertex identity (of the observed points traced to the vertex,
+the one nearest to it on the flat garment) and kept where it is visible in both views.
+
+Negatives: ``negatives`` points per positive, uniform over the other cloud.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from ugm.data.shards import Shard
+
+DEFORM, OBJECT = 0, 1
+PAIR_KINDS = {"deform": DEFORM, "object": OBJECT}
+
+
+@dataclass(frozen=True)
+class PairConfig:
+    """How pairs are drawn (``conf/data/selfplay.yaml``, ``pairs``).
+
+    Attributes:
+        points: points per cloud, drawn from the stored ones without replacement.
+        positives: correspondences per pair (drawn with replacement if fewer exist).
+        negatives: negatives per positive.
+        object_fraction: share of cross-object pairs.
+        match_tolerance: how close on the flat garment a point's true match lies, m; must stay
+            under the layer gap so a front point never matches the back.
+    """
+
+    points: int = 10000
+    positives: int = 20
+    negatives: int = 150
+    object_fraction: float = 0.5
+    match_tolerance: float = 0.005
+
+    def __post_init__(self) -> None:
+        for name in ("points", "positives", "negatives"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"pairs.{name} must be an int >= 1, got {value!r}")
+        if not 0.0 <= self.object_fraction <= 1.0:
+            raise ValueError(f"pairs.object_fraction must be in [0, 1], got {self.object_fraction}")
+        if not self.match_tolerance > 0:
+            raise ValueError(f"pairs.match_tolerance must be > 0, got {self.match_tolerance}")
+
+    @classmethod
+    def from_dict(cls, values: dict) -> PairConfig:
+        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(
+                f"unknown pairs setting(s) {unknown}: valid are {sorted(cls.__dataclass_fields__)}"
+            )
+        return cls(**values)
+
+
+@dataclass
+class View:
+    """One garment state's cloud, subsampled: (N, 3) observed and flat points, traced ids."""
+
+    shard: Shard
+    state: int
+    index: np.ndarray  # (N,) which stored points of the state
+    points: np.ndarray  # (N, 3) float32, m
+    flat: np.ndarray  # (N, 3) float32, m: the same places on the flat garment
+    vertex_ids: np.ndarray  # (N,) traced vertices
+    visible: np.ndarray  # (V,) bool
+
+
+def view(shard: Shard, state: int, n_points: int, rng: np.random.Generator) -> View:
+    """State ``state`` of ``shard`` with ``n_points`` of its stored points (fewer stored: all of
+    them, drawn with replacement up to ``n_points``)."""
+    stored = shard.points.shape[1]
+    index = rng.choice(stored, size=n_points, replace=stored < n_points)
+    return View(
+        shard,
+        state,
+        index,
+        shard.points[state, index],
+        shard.flat_points(state, index),
+        shard.vertex_ids[state, index],
+        shard.visible[state],
+    )
+
+
+def deformation_matches(a: View, b: View, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (ia, ib) of the points of ``a`` with a true match in ``b``: on the same garment,
+    within ``tolerance`` on the flat garment, and traced to a vertex visible in ``b``."""
+    if a.shard.garment is not b.shard.garment and a.shard is not b.shard:
+        raise ValueError("deformation_matches needs two views of one garment")
+    distance, ib = cKDTree(b.flat).query(a.flat, distance_upper_bound=tolerance)
+    ia = np.flatnonzero(np.isfinite(distance) & b.visible[a.vertex_ids])
+    return ia, ib[ia]
+
+
+def traced_points(v: View, vertices: np.ndarray) -> np.ndarray:
+    """(K,) index of the observed point at each of ``vertices`` (K,), by vertex identity: of the
+    points traced to the vertex, the one nearest to it on the flat garment; -1 where the vertex
+    is hidden or no point traces to it."""
+    rest = v.shard.garment.vertices
+    found = np.full(len(vertices), -1, dtype=np.int64)
+    for k, vertex in enumerate(vertices):
+        traced = np.flatnonzero(v.vertex_ids == vertex)
+        if len(traced) and v.visible[vertex]:
+            found[k] = traced[np.argmin(np.linalg.norm(v.flat[traced] - rest[vertex], axis=1))]
+    return found
+
+
+def object_matches(a: View, b: View) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (ia, ib) of the skeleton points seen in both views (same category)."""
+    if len(a.shard.garment.skeleton) != len(b.shard.garment.skeleton):
+        raise ValueError("object_matches needs two garments of one category (same skeleton)")
+    sa = traced_points(a, a.shard.garment.skeleton)
+    sb = traced_points(b, b.shard.garment.skeleton)
+    both = (sa >= 0) & (sb >= 0)
+    return sa[both], sb[both]
+
+
+def make_pair(a: View, b: View, kind: int, config: PairConfig, rng: np.random.Generator) -> dict:
+    """One training pair as arrays: the two clouds, their flat points, ``positives`` index
+    pairs (``positive_valid`` False where the pair has none at all), ``negatives`` per positive.
+    """
+    if kind == DEFORM:
+        ia, ib = deformation_matches(a, b, config.match_tolerance)
+    else:
+        ia, ib = object_matches(a, b)
+    P, M, N = config.positives, config.negatives, len(b.points)
+    if len(ia):
+        pick = rng.choice(len(ia), size=P, replace=len(ia) < P)
+        pos_a, pos_b, valid = ia[pick], ib[pick], np.ones(P, dtype=bool)
+    else:
+        pos_a = pos_b = np.zeros(P, dtype=np.int64)
+        valid = np.zeros(P, dtype=bool)
+    return {
+        "points_a": a.points,  # (N, 3)
+        "points_b": b.points,  # (N, 3)
+        "flat_a": a.flat,  # (N, 3)
+        "flat_b": b.flat,  # (N, 3)
+        "positive_a": pos_a.astype(np.int64),  # (P,)
+        "positive_b": pos_b.astype(np.int64),  # (P,)
+        "positive_valid": valid,  # (P,)
+        "negative_b": rng.integers(0, N, size=(P, M)),  # (P, M)
+        "kind": np.int64(kind),
+        "same_garment": np.bool_(a.shard is b.shard),
+    }
+
+
+class PairDataset(torch.utils.data.Dataset):
+    """Random pairs from the shards of one split; item ``i`` is a fresh random pair.
+
+    Args:
+        shards: the split's shards (at least two for cross-object pairs).
+        config: pair settings.
+        length: items per epoch.
+        kinds: which pair kinds to draw (``"deform"``, ``"object"``); the mix follows
+            ``config.object_fraction`` when both are present.
+        seed: with ``fixed=True`` item ``i`` is always the same pair (validation); otherwise
+            each epoch and worker draws anew.
+    """
+
+    def __init__(
+        self,
+        shards: list[Shard],
+        config: PairConfig,
+        *,
+        length: int,
+        kinds: tuple[str, ...] = ("deform", "object"),
+        seed: int = 0,
+        fixed: bool = False,
+    ) -> None:
+        if not shards:
+            raise ValueError("PairDataset needs at least one shard")
+        unknown = set(kinds) - set(PAIR_KINDS)
+        if unknown or not kinds:
+            raise ValueError(f"pair kinds {list(kinds)}: choose from {list(PAIR_KINDS)}")
+        if "object" in kinds and len(shards) < 2:
+            raise ValueError("cross-object pairs need at least two garments")
+        if "deform" in kinds and max(s.num_states for s in shards) < 2:
+            raise ValueError("cross-deformation pairs need garments with at least two states")
+        self.shards, self.config, self.length = shards, config, length
+        self.kinds, self.seed, self.fixed = tuple(kinds), seed, fixed
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __getitem__(self, i: int) -> dict:
+        salt = 0 if self.fixed else torch.initial_seed() % 2**32  # differs per epoch and worker
+        rng = np.random.default_rng([self.seed, i, salt])
+        kind = self._kind(rng)
+        if kind == DEFORM:
+            candidates = [s for s in self.shards if s.num_states >= 2]
+            shard = candidates[rng.integers(len(candidates))]
+            i_a, i_b = rng.choice(shard.num_states, size=2, replace=False)
+            a, b = shard, shard
+        else:
+            i_shard, j_shard = rng.choice(len(self.shards), size=2, replace=False)
+            a, b = self.shards[i_shard], self.shards[j_shard]
+            i_a, i_b = rng.integers(a.num_states), rng.integers(b.num_states)
+        n = self.config.points
+        return make_pair(view(a, i_a, n, rng), view(b, i_b, n, rng), kind, self.config, rng)
+
+    def _kind(self, rng: np.random.Generator) -> int:
+        if len(self.kinds) == 1:
+            return PAIR_KINDS[self.kinds[0]]
+        return OBJECT if rng.random() < self.config.object_fraction else DEFORM

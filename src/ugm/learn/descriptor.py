@@ -1,0 +1,58 @@
+"""``Descriptor``: a trained network for inference, loaded from a ``ugm-train`` checkpoint."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ugm.models import PointNet2, match_features
+
+
+class Descriptor:
+    """Per-point features of observed clouds, and matching against them.
+
+    Args:
+        model: the trained backbone.
+        category: the garment category it was trained on.
+        device: torch device to run on.
+    """
+
+    def __init__(self, model: PointNet2, *, category: str, device: str = "cpu") -> None:
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.category = category
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, *, device: str = "cpu") -> Descriptor:
+        """Reads a checkpoint written by ``ugm-train`` (plain data: ``weights_only=True``)."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        if "hyper_parameters" not in ckpt or "state_dict" not in ckpt:
+            raise ValueError(f"{str(path)!r} is not a ugm-train checkpoint")
+        hparams = ckpt["hyper_parameters"]
+        model = PointNet2(**(hparams.get("model") or {}))
+        weights = {k.removeprefix("model."): v for k, v in ckpt["state_dict"].items()}
+        model.load_state_dict(weights)
+        return cls(model, category=hparams.get("category", "?"), device=device)
+
+    @torch.no_grad()
+    def features(self, points) -> np.ndarray:
+        """points (N, 3) float32, m -> (N, D) float32 unit-length features."""
+        points = torch.as_tensor(np.asarray(points, dtype=np.float32), device=self.device)
+        if points.ndim != 2 or points.shape[-1] != 3:
+            raise ValueError(f"points must be (N, 3), got {tuple(points.shape)}")
+        return self.model(points[None])[0].float().cpu().numpy()
+
+    @torch.no_grad()
+    def match(self, query_features, points) -> tuple[np.ndarray, np.ndarray]:
+        """The most similar point of ``points`` (N, 3) to each of ``query_features`` (Q, D):
+        (Q,) int64 indices into ``points`` and (Q,) float32 cosine scores."""
+        target = torch.as_tensor(self.features(points), device=self.device)
+        query = torch.as_tensor(np.asarray(query_features, dtype=np.float32), device=self.device)
+        index, score = match_features(query, target)
+        return index.cpu().numpy().astype(np.int64), score.float().cpu().numpy()

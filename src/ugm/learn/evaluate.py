@@ -1,0 +1,209 @@
+"""Correspondence quality on held-out garments, beside two references, and Figure-5 pictures.
+
+    ugm-eval-corr ckpt=outputs/train/tops/<run>/model.ckpt [pairs=200]
+
+Methods: ``ours`` (the checkpoint), ``untrained`` (the same network, freshly initialised) and
+``geometric`` (nearest neighbour after centring and scaling both clouds). Pair kinds:
+``deform`` (one garment, two states) and ``object`` (skeleton points of two garments). Error:
+distance from the predicted to the true match on the target garment's flat state.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from ugm._atomic import write_json
+from ugm.data.pairs import PairConfig, PairDataset
+from ugm.learn.correspondence import (
+    feature_matches,
+    geometric_matches,
+    match_errors,
+    summarize,
+)
+from ugm.models import PointNet2
+
+log = logging.getLogger("ugm.learn")
+METHODS = ("ours", "untrained", "geometric")
+
+
+@torch.no_grad()
+def evaluate_correspondence(
+    model: PointNet2,
+    shards: list,
+    pairs: PairConfig,
+    *,
+    n_pairs: int = 200,
+    batch_size: int = 8,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+) -> dict[str, float]:
+    """Mean error (cm) and accuracy within 2 / 5 cm of every method on fixed random pairs.
+
+    Returns:
+        ``{"<method>/<kind>/mean_error_cm": ..., "<method>/<kind>/acc_2cm": ...,
+        "<method>/<kind>/acc_5cm": ..., "<method>/<kind>/queries": ...}`` for kinds
+        ``deform``, ``object`` (when there are two garments or more) and ``all``.
+    """
+    kinds = ("deform", "object") if len(shards) >= 2 else ("deform",)
+    dataset = PairDataset(shards, pairs, length=n_pairs, kinds=kinds, seed=seed, fixed=True)
+    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size)
+    torch.manual_seed(seed)
+    untrained = PointNet2(**_model_kwargs(model)).to(device).eval()
+    nets = {"ours": model.to(device).eval(), "untrained": untrained}
+    found: dict[str, list] = {m: [] for m in METHODS}
+    for batch in loader:
+        batch = {k: v.to(device) for k, v in batch.items()}
+        clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
+        for name, net in nets.items():
+            features_a, features_b = net(clouds).chunk(2)
+            predicted = feature_matches(features_a, features_b, batch["positive_a"])
+            found[name].append(match_errors(predicted, batch))
+        predicted = geometric_matches(batch["points_a"], batch["points_b"], batch["positive_a"])
+        found["geometric"].append(match_errors(predicted, batch))
+    metrics = {}
+    for name, parts in found.items():
+        errors = torch.cat([e for e, _ in parts]).float().cpu().numpy()
+        kinds_ = torch.cat([k for _, k in parts]).cpu().numpy()
+        metrics.update(summarize(errors, kinds_, prefix=f"{name}/"))
+    return metrics
+
+
+def _model_kwargs(model: PointNet2) -> dict:
+    return {
+        "centres": model.centres,
+        "radii": model.radii,
+        "neighbours": model.neighbours,
+        "feature_dim": model.feature_dim,
+    }
+
+
+def metrics_table(metrics: dict[str, float]) -> str:
+    """The metrics as a small Markdown table (method x pair kind)."""
+    lines = ["| method | pairs | mean error (cm) | within 2 cm | within 5 cm |", "|---|---|---|---|---|"]
+    for method in METHODS:
+        for kind in ("deform", "object", "all"):
+            key = f"{method}/{kind}"
+            if f"{key}/mean_error_cm" in metrics:
+                lines.append(
+                    f"| {method} | {kind} | {metrics[key + '/mean_error_cm']:.2f} | "
+                    f"{100 * metrics[key + '/acc_2cm']:.0f}% | {100 * metrics[key + '/acc_5cm']:.0f}% |"
+                )
+    return "\n".join(lines)
+
+
+@torch.no_grad()
+def correspondence_picture(
+    model: PointNet2, shards: list, path: str | os.PathLike, *, n_points: int, seed: int = 0,
+    device: str | torch.device = "cpu",
+) -> Path:
+    """The paper's Figure 5: the first garment, flat, coloured by its template coordinates; then
+    other garments and states, each point coloured by its best match on the first."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ugm.data.pairs import view
+    from ugm.garments import template_colors
+
+    rng = np.random.default_rng(seed)
+    query = view(shards[0], 0, n_points, rng)
+    template = shards[0].interpolate(shards[0].garment.template, 0, query.index)  # (N, 3)
+    colours = template_colors(template)  # (N, 3)
+    targets = []
+    for shard in shards[: min(len(shards), 4)]:
+        states = [s for s in range(shard.num_states) if shard is not shards[0] or s > 0]
+        if states:
+            targets.append(view(shard, int(rng.choice(states)), n_points, rng))
+    model = model.to(device).eval()
+    q_features = model(torch.as_tensor(query.points[None], device=device))[0]  # (N, D)
+    fig, axes = plt.subplots(1, 1 + len(targets), figsize=(3.2 * (1 + len(targets)), 3.4))
+    axes = np.atleast_1d(axes)
+    axes[0].scatter(query.points[:, 0], query.points[:, 1], c=colours, s=1)
+    axes[0].set_title("query (flat)")
+    for ax, target in zip(axes[1:], targets, strict=True):
+        t_features = model(torch.as_tensor(target.points[None], device=device))[0]
+        best = (t_features @ q_features.T).argmax(-1).cpu().numpy()  # (N,) into the query
+        order = np.argsort(target.points[:, 2])  # draw the top layer last
+        ax.scatter(target.points[order, 0], target.points[order, 1], c=colours[best[order]], s=1)
+        ax.set_title(f"garment {target.shard.garment.seed}, state {target.state}")
+    for ax in axes:
+        ax.set_aspect("equal")
+        ax.axis("off")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def log_eval_run(metrics: dict, *, directory: Path, config: dict, mode: str = "offline") -> None:
+    """Logs the metrics as a wandb run of job type ``eval_corr`` (offline by default)."""
+    import wandb
+
+    run = wandb.init(
+        project="ugm", job_type="eval_corr", dir=str(directory), config=config, mode=mode,
+        reinit="finish_previous",
+    )
+    for key, value in metrics.items():
+        run.summary[key] = value
+    run.finish()
+
+
+def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
+    """``ugm-eval-corr``: evaluate ``cfg.ckpt`` on its held-out garments."""
+    from ugm.data.selfplay import SelfPlaySet
+    from ugm.learn.descriptor import Descriptor
+
+    ckpt = torch.load(cfg.ckpt, map_location="cpu", weights_only=True) if Path(cfg.ckpt).is_file() else None
+    if ckpt is None:
+        raise FileNotFoundError(f"ckpt {cfg.ckpt!r} does not exist")
+    hparams = ckpt["hyper_parameters"]
+    data_dir = Path(cfg.data or hparams.get("data") or "")
+    split_dir = data_dir / cfg.split
+    if not split_dir.is_dir():
+        raise FileNotFoundError(f"no {cfg.split} shards at {split_dir} (set data=<self-play dir>)")
+    data = SelfPlaySet(data_dir, {cfg.split: sorted(split_dir.glob("*.npz"))})
+    shards = data.load(cfg.split)
+    descriptor = Descriptor.load(cfg.ckpt, device=cfg.device)
+    pairs = PairConfig.from_dict(hparams.get("pairs") or {})
+    metrics = evaluate_correspondence(
+        descriptor.model, shards, pairs, n_pairs=cfg.pairs, seed=cfg.seed, device=cfg.device
+    )
+    write_json(out_dir / "metrics.json", metrics)
+    correspondence_picture(descriptor.model, shards, out_dir / "correspondence.png",
+                           n_points=pairs.points, device=cfg.device)
+    config = {
+        "category": descriptor.category,
+        "ckpt": str(cfg.ckpt),
+        "phases": list(hparams.get("phases") or []),
+        "ablation": hparams.get("ablation", "full"),
+        "split": cfg.split,
+    }
+    log_eval_run(metrics, directory=out_dir, config=config, mode=cfg.wandb_mode)
+    log.info("correspondence on %d held-out %s pairs:\n%s", cfg.pairs, cfg.split, metrics_table(metrics))
+    return metrics
+
+
+def main() -> None:
+    import hydra
+
+    from ugm.data.generate import CONF_DIR
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="eval_corr", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        out_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
+        run_eval(cfg, out_dir)
+
+    _main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""``CorrespondenceLearner``: the backbone, its optimiser and metrics; the phase callbacks
+(``ugm.learn.phases``) supply the loss terms."""
+
+from __future__ import annotations
+
+import lightning as L
+import numpy as np
+import torch
+
+from ugm.learn.correspondence import feature_matches, match_errors, summarize
+from ugm.learn.phases import Phase
+from ugm.models import PointNet2
+
+
+class CorrespondenceLearner(L.LightningModule):
+    """Learns 512-d per-point features whose cosine similarity finds corresponding points.
+
+    Args:
+        model: PointNet2 keyword arguments (``conf/model``).
+        lr, weight_decay: Adam settings.
+        temperature: InfoNCE temperature tau.
+        category: the garment category.
+        data: the self-play directory trained on.
+        pairs: the pair settings (``ugm.data.PairConfig`` as a dict).
+        phases, ablation: the training phases and the ablation they make.
+
+    Everything is kept in the checkpoint's hyper-parameters (plain data), so a checkpoint is
+    self-describing for ``ugm-eval-corr`` and ``Descriptor.load``.
+    """
+
+    def __init__(
+        self,
+        *,
+        model: dict | None = None,
+        lr: float = 1e-3,
+        weight_decay: float = 1e-5,
+        temperature: float = 0.1,
+        category: str = "tops",
+        data: str | None = None,
+        pairs: dict | None = None,
+        phases: list[str] | None = None,
+        ablation: str = "full",
+    ) -> None:
+        super().__init__()
+        self.save_hyperparameters()
+        self.model = PointNet2(**(model or {}))
+        self.temperature = temperature
+        self._val: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def phases(self) -> list[Phase]:
+        return [c for c in self.trainer.callbacks if isinstance(c, Phase)]
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        """points (B, N, 3) m -> (B, N, D) unit features."""
+        return self.model(points)
+
+    def _features(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
+        return self.model(clouds).chunk(2)  # 2 x (B, N, D)
+
+    def training_step(self, batch: dict, batch_idx: int):
+        features_a, features_b = self._features(batch)
+        total, terms = None, {}
+        for phase in self.phases():
+            if not phase.active(self.global_step, self.trainer.max_steps):
+                continue
+            term = phase.loss(self, batch, features_a, features_b)
+            if term is not None:
+                terms[phase.name] = term
+                total = phase.weight * term if total is None else total + phase.weight * term
+        if total is None:
+            return None  # nothing in this batch for the active phases: skip the step
+        for name, term in terms.items():
+            self.log(f"train/loss_{name}", term)
+        self.log("train/loss", total, prog_bar=True)
+        return total
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        features_a, features_b = self._features(batch)
+        predicted = feature_matches(features_a, features_b, batch["positive_a"])
+        errors, kinds = match_errors(predicted, batch)
+        self._val.append((errors.float().cpu().numpy(), kinds.cpu().numpy()))
+
+    def on_validation_epoch_end(self) -> None:
+        if not self._val:
+            return
+        errors = np.concatenate([e for e, _ in self._val])
+        kinds = np.concatenate([k for _, k in self._val])
+        self._val.clear()
+        for key, value in summarize(errors, kinds, prefix="val/").items():
+            if not key.endswith("/queries"):
+                self.log(key, value, prog_bar=key == "val/all/mean_error_cm")
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(
+            self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay
+        )

@@ -1,0 +1,220 @@
+"""The training phases as Lightning callbacks; each adds its loss term while it is active.
+
+    CrossDeformation   CD, eq. 1: one garment in two states
+    CrossObject        CO, eq. 2: skeleton points of two garments
+    CoarseToFine       C2F, eq. 3: the model's own mistakes, mined online, weighted by distance
+    FewShotAdaptation  FA: a few demonstrations' functional points pulled together
+
+A phase is active from ``start`` to ``stop``, fractions of the run's ``max_steps``. Leaving a
+phase out of ``conf/phase`` is that ablation: its loss term and, for CD and CO, its pairs go.
+"""
+
+from __future__ import annotations
+
+import lightning as L
+import numpy as np
+import torch
+
+from ugm.data.pairs import DEFORM, OBJECT, traced_points, view
+from ugm.learn.losses import info_nce, weighted_info_nce
+
+
+def gather_points(features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """features (B, N, D), index (B, ...) -> (B, ..., D)."""
+    B, D = features.shape[0], features.shape[-1]
+    flat = index.reshape(B, -1)  # (B, K)
+    picked = torch.gather(features, 1, flat[..., None].expand(-1, -1, D))  # (B, K, D)
+    return picked.reshape(*index.shape, D)
+
+
+class Phase(L.Callback):
+    """A loss term with a weight and a schedule.
+
+    Args:
+        weight: multiplies the term in the total loss.
+        start, stop: the active part of the run, fractions of ``trainer.max_steps``.
+    """
+
+    name = "phase"
+    pair_kind: str | None = None  # the training pairs this phase needs
+
+    def __init__(self, *, weight: float = 1.0, start: float = 0.0, stop: float = 1.0) -> None:
+        if not 0.0 <= start < stop <= 1.0:
+            raise ValueError(f"{self.name}: need 0 <= start < stop <= 1, got {start}, {stop}")
+        if weight < 0:
+            raise ValueError(f"{self.name}: weight must be >= 0, got {weight}")
+        self.weight, self.start, self.stop = weight, start, stop
+
+    def setup(self, trainer, pl_module, stage: str) -> None:
+        datamodule = getattr(trainer, "datamodule", None)
+        if self.pair_kind is not None and datamodule is not None:
+            datamodule.pair_kinds.add(self.pair_kind)
+
+    def active(self, step: int, max_steps: int) -> bool:
+        return self.start * max_steps <= step < self.stop * max_steps
+
+    def loss(self, learner, batch: dict, features_a, features_b) -> torch.Tensor | None:
+        """This phase's term on the batch, or None when the batch holds nothing for it."""
+        raise NotImplementedError
+
+
+class _PairPhase(Phase):
+    """InfoNCE over the batch's pairs of one kind (CD and CO share it)."""
+
+    kind: int
+
+    def loss(self, learner, batch, features_a, features_b):
+        rows = (batch["kind"] == self.kind)[:, None] & batch["positive_valid"]  # (B, P)
+        if not rows.any():
+            return None
+        query = gather_points(features_a, batch["positive_a"])[rows]  # (Q, D)
+        positive = gather_points(features_b, batch["positive_b"])[rows]  # (Q, D)
+        negative = gather_points(features_b, batch["negative_b"])[rows]  # (Q, M, D)
+        return info_nce(query, positive, negative, temperature=learner.temperature)
+
+
+class CrossDeformation(_PairPhase):
+    """CD (eq. 1): a point and the same place of the garment in another state attract."""
+
+    name, pair_kind, kind = "cd", "deform", DEFORM
+
+
+class CrossObject(_PairPhase):
+    """CO (eq. 2): skeleton point i of two garments of the category attract."""
+
+    name, pair_kind, kind = "co", "object", OBJECT
+
+
+class CoarseToFine(Phase):
+    """C2F (eq. 3): online hard negatives from the model's own mistakes on same-garment pairs.
+
+    For each query with a true match, the wrong points are those of the other cloud scoring
+    above ``alpha`` (cosine) yet lying farther than ``beta`` from the true match on the flat
+    garment; the ``hard_negatives`` best-scoring of them are the negatives, each weighted by its
+    flat distance in units of ``beta`` (so farther mistakes cost more). The offline CD and CO
+    terms go on beside it. Logs the share of queries whose best match is such a mistake.
+
+    Args:
+        alpha: score above which a wrong point counts, cosine similarity.
+        beta: flat-garment distance beyond which a point is wrong, m.
+        hard_negatives: negatives kept per query.
+    """
+
+    name, pair_kind = "c2f", "deform"
+
+    def __init__(
+        self,
+        *,
+        alpha: float = 0.5,
+        beta: float = 0.05,
+        hard_negatives: int = 150,
+        weight: float = 1.0,
+        start: float = 0.8,
+        stop: float = 1.0,
+    ) -> None:
+        super().__init__(weight=weight, start=start, stop=stop)
+        if not beta > 0 or hard_negatives < 1:
+            raise ValueError(f"c2f: need beta > 0 and hard_negatives >= 1, got {beta}, {hard_negatives}")
+        self.alpha, self.beta, self.hard_negatives = alpha, beta, hard_negatives
+
+    def loss(self, learner, batch, features_a, features_b):
+        rows = batch["same_garment"][:, None] & batch["positive_valid"]  # (B, P)
+        if not rows.any():
+            return None
+        query = gather_points(features_a, batch["positive_a"])  # (B, P, D)
+        scores = torch.einsum("bpd,bnd->bpn", query, features_b)  # (B, P, N)
+        truth = gather_points(batch["flat_b"], batch["positive_b"])  # (B, P, 3)
+        distance = torch.cdist(truth, batch["flat_b"])  # (B, P, N), m
+        wrong = (distance > self.beta) & (scores > self.alpha)
+        best = scores.argmax(-1, keepdim=True)  # (B, P, 1)
+        mistakes = torch.gather(distance, 2, best)[..., 0] > self.beta  # (B, P)
+        learner.log("train/c2f_mistake_rate", mistakes[rows].float().mean())
+        k = min(self.hard_negatives, scores.shape[-1])
+        masked = scores.detach().masked_fill(~wrong, float("-inf"))
+        top, hard = masked.topk(k, dim=-1)  # (B, P, k)
+        weights = torch.gather(distance, 2, hard) / self.beta * torch.isfinite(top)  # (B, P, k)
+        rows = rows & torch.isfinite(top[..., 0])  # queries with at least one mistake
+        if not rows.any():
+            return None
+        positive = gather_points(features_b, batch["positive_b"])[rows]  # (Q, D)
+        negative = gather_points(features_b, hard)[rows]  # (Q, k, D)
+        return weighted_info_nce(
+            query[rows], positive, negative, weights[rows], temperature=learner.temperature
+        )
+
+
+class FewShotAdaptation(Phase):
+    """FA: a few demonstrations (garment states whose functional points are annotated) are
+    pulled together point for point, so the task's points match across garments.
+
+    The demonstrations are drawn from the training shards: ``demos`` different garments, each
+    in a random self-play state, annotated with the category's named keypoints ``keypoints``
+    (all of them by default) as the functional points. Each step pairs two of them: keypoint i
+    of one attracts keypoint i of the other (InfoNCE, negatives uniform over the other cloud).
+
+    Args:
+        demos: demonstrations (<= 5, as in the paper).
+        keypoints: functional point names; None for all the garment's keypoints.
+        negatives: negatives per functional point.
+    """
+
+    name = "fa"
+
+    def __init__(
+        self,
+        *,
+        demos: int = 5,
+        keypoints: list[str] | None = None,
+        negatives: int = 150,
+        weight: float = 1.0,
+        start: float = 0.9,
+        stop: float = 1.0,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(weight=weight, start=start, stop=stop)
+        if not 2 <= demos <= 5:
+            raise ValueError(f"fa: demos must be 2 to 5 (few-shot), got {demos}")
+        self.demos, self.keypoints, self.negatives, self.seed = demos, keypoints, negatives, seed
+        self.clouds: list[tuple[np.ndarray, np.ndarray]] = []  # (N, 3) points, (K,) indices
+
+    def setup(self, trainer, pl_module, stage: str) -> None:
+        datamodule = trainer.datamodule
+        datamodule.setup(stage)
+        shards = datamodule.shards["train"]
+        if len(shards) < self.demos:
+            raise ValueError(f"fa: {self.demos} demos need as many train garments, got {len(shards)}")
+        rng = np.random.default_rng([self.seed, 7])
+        names = self.keypoints or sorted(shards[0].garment.keypoints)
+        missing = [n for n in names if n not in shards[0].garment.keypoints]
+        if missing:
+            valid = sorted(shards[0].garment.keypoints)
+            raise ValueError(f"fa: unknown keypoint(s) {missing}: valid are {valid}")
+        self.clouds = []
+        for i in rng.choice(len(shards), size=self.demos, replace=False):
+            shard = shards[i]
+            v = view(shard, int(rng.integers(shard.num_states)), datamodule.pairs.points, rng)
+            vertices = np.array([shard.garment.keypoints[n] for n in names])
+            self.clouds.append((v.points, traced_points(v, vertices)))
+
+    def loss(self, learner, batch, features_a, features_b):
+        rng = np.random.default_rng([self.seed, learner.global_step])
+        i, j = rng.choice(len(self.clouds), size=2, replace=False)
+        (points_i, index_i), (points_j, index_j) = self.clouds[i], self.clouds[j]
+        both = (index_i >= 0) & (index_j >= 0)
+        if not both.any():
+            return None
+        points = torch.as_tensor(np.stack([points_i, points_j]), device=learner.device)
+        features = learner.model(points)  # (2, N, D)
+        query = features[0, torch.as_tensor(index_i[both], device=learner.device)]  # (K, D)
+        positive = features[1, torch.as_tensor(index_j[both], device=learner.device)]  # (K, D)
+        negative_index = rng.integers(0, len(points_j), size=(int(both.sum()), self.negatives))
+        negative = features[1, torch.as_tensor(negative_index, device=learner.device)]  # (K, M, D)
+        return info_nce(query, positive, negative, temperature=learner.temperature)
+
+
+PHASES = {
+    "cd": CrossDeformation,
+    "co": CrossObject,
+    "c2f": CoarseToFine,
+    "fa": FewShotAdaptation,
+}
