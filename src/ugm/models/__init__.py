@@ -1,0 +1,22 @@
+"""The correspondence network: a PointNet++ backbone mapping raw garment point clouds (m) to
+unit-length per-point features, with its sampling and grouping operators."""
+
+from ugm.models._src.pointnet2 import PointNet2, match_features, normalize_cloud
+from ugm.models._src.sampling import (
+    ball_query,
+    farthest_point_sample,
+    interpolate_features,
+    three_nn,
+    triton_available,
+)
+
+__all__ = [
+    "PointNet2",
+    "ball_query",
+    "farthest_point_sample",
+    "interpolate_features",
+    "match_features",
+    "normalize_cloud",
+    "three_nn",
+    "triton_available",
+]
