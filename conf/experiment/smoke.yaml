@@ -16,6 +16,7 @@ data:
   num_workers: 0
 model:
   centres: [256, 64, 16, 4]
+  neighbours: [32, 32, 16, 4]
 trainer:
   max_steps: 12
   steps_per_epoch: 6
@@ -25,3 +26,6 @@ trainer:
   accelerator: cpu
   precision: "32"
   log_every_n_steps: 2
+phase:
+  fa:
+    demos: 2

@@ -42,7 +42,9 @@ def run_key(cfg: DictConfig) -> str:
         for k in ("category", "data", "model", "phase", "trainer")
     }
     shaping["trainer"] = {
-        k: v for k, v in shaping["trainer"].items() if k not in ("accelerator", "devices", "strategy")
+        k: v
+        for k, v in shaping["trainer"].items()
+        if k not in ("accelerator", "devices", "strategy")
     }
     shaping["data"] = {k: v for k, v in shaping["data"].items() if k != "num_workers"}
     shaping["seed"] = cfg.seed
@@ -142,11 +144,16 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
                 save_dir=str(run_dir),
                 offline=cfg.logger.wandb.mode == "offline",
                 job_type="train",
-                config={**OmegaConf.to_container(cfg, resolve=True), "ablation": ablation_name(phase_names)},
+                config={
+                    **OmegaConf.to_container(cfg, resolve=True),
+                    "ablation": ablation_name(phase_names),
+                },
             )
         )
     checkpoints = L.pytorch.callbacks.ModelCheckpoint(
-        dirpath=run_dir / "checkpoints", save_last=True, every_n_train_steps=t.checkpoint_every_steps
+        dirpath=run_dir / "checkpoints",
+        save_last=True,
+        every_n_train_steps=t.checkpoint_every_steps,
     )
     trainer = L.Trainer(
         max_steps=t.max_steps,
@@ -185,7 +192,9 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
             "split": "test",
         }
         log_eval_run(metrics, directory=run_dir, config=config, mode=cfg.logger.wandb.mode)
-    log.info("held-out correspondence (%s):\n%s", ablation_name(phase_names), metrics_table(metrics))
+    log.info(
+        "held-out correspondence (%s):\n%s", ablation_name(phase_names), metrics_table(metrics)
+    )
     return {**out, "ckpt": str(model_path), "metrics": metrics, "picture": str(picture)}
 
 

@@ -1,5 +1,18 @@
-"""Learning the correspondence: contrastive losses (and, later, the LightningModule)."""
+"""Learning the correspondence: the LightningModule, its phase callbacks, losses, inference."""
 
+from ugm.learn.descriptor import Descriptor
+from ugm.learn.learner import CorrespondenceLearner
 from ugm.learn.losses import info_nce, weighted_info_nce
+from ugm.learn.phases import CoarseToFine, CrossDeformation, CrossObject, FewShotAdaptation, Phase
 
-__all__ = ["info_nce", "weighted_info_nce"]
+__all__ = [
+    "CoarseToFine",
+    "CorrespondenceLearner",
+    "CrossDeformation",
+    "CrossObject",
+    "Descriptor",
+    "FewShotAdaptation",
+    "Phase",
+    "info_nce",
+    "weighted_info_nce",
+]

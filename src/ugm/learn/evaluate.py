@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from ugm._atomic import write_json
 from ugm.data.pairs import PairConfig, PairDataset
@@ -85,7 +85,10 @@ def _model_kwargs(model: PointNet2) -> dict:
 
 def metrics_table(metrics: dict[str, float]) -> str:
     """The metrics as a small Markdown table (method x pair kind)."""
-    lines = ["| method | pairs | mean error (cm) | within 2 cm | within 5 cm |", "|---|---|---|---|---|"]
+    lines = [
+        "| method | pairs | mean error (cm) | within 2 cm | within 5 cm |",
+        "|---|---|---|---|---|",
+    ]
     for method in METHODS:
         for kind in ("deform", "object", "all"):
             key = f"{method}/{kind}"
@@ -99,7 +102,12 @@ def metrics_table(metrics: dict[str, float]) -> str:
 
 @torch.no_grad()
 def correspondence_picture(
-    model: PointNet2, shards: list, path: str | os.PathLike, *, n_points: int, seed: int = 0,
+    model: PointNet2,
+    shards: list,
+    path: str | os.PathLike,
+    *,
+    n_points: int,
+    seed: int = 0,
     device: str | torch.device = "cpu",
 ) -> Path:
     """The paper's Figure 5: the first garment, flat, coloured by its template coordinates; then
@@ -149,7 +157,11 @@ def log_eval_run(metrics: dict, *, directory: Path, config: dict, mode: str = "o
     import wandb
 
     run = wandb.init(
-        project="ugm", job_type="eval_corr", dir=str(directory), config=config, mode=mode,
+        project="ugm",
+        job_type="eval_corr",
+        dir=str(directory),
+        config=config,
+        mode=mode,
         reinit="finish_previous",
     )
     for key, value in metrics.items():
@@ -162,7 +174,11 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
     from ugm.data.selfplay import SelfPlaySet
     from ugm.learn.descriptor import Descriptor
 
-    ckpt = torch.load(cfg.ckpt, map_location="cpu", weights_only=True) if Path(cfg.ckpt).is_file() else None
+    ckpt = (
+        torch.load(cfg.ckpt, map_location="cpu", weights_only=True)
+        if Path(cfg.ckpt).is_file()
+        else None
+    )
     if ckpt is None:
         raise FileNotFoundError(f"ckpt {cfg.ckpt!r} does not exist")
     hparams = ckpt["hyper_parameters"]
@@ -178,8 +194,13 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
         descriptor.model, shards, pairs, n_pairs=cfg.pairs, seed=cfg.seed, device=cfg.device
     )
     write_json(out_dir / "metrics.json", metrics)
-    correspondence_picture(descriptor.model, shards, out_dir / "correspondence.png",
-                           n_points=pairs.points, device=cfg.device)
+    correspondence_picture(
+        descriptor.model,
+        shards,
+        out_dir / "correspondence.png",
+        n_points=pairs.points,
+        device=cfg.device,
+    )
     config = {
         "category": descriptor.category,
         "ckpt": str(cfg.ckpt),
@@ -188,7 +209,9 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
         "split": cfg.split,
     }
     log_eval_run(metrics, directory=out_dir, config=config, mode=cfg.wandb_mode)
-    log.info("correspondence on %d held-out %s pairs:\n%s", cfg.pairs, cfg.split, metrics_table(metrics))
+    log.info(
+        "correspondence on %d held-out %s pairs:\n%s", cfg.pairs, cfg.split, metrics_table(metrics)
+    )
     return metrics
 
 

@@ -114,7 +114,9 @@ class CoarseToFine(Phase):
     ) -> None:
         super().__init__(weight=weight, start=start, stop=stop)
         if not beta > 0 or hard_negatives < 1:
-            raise ValueError(f"c2f: need beta > 0 and hard_negatives >= 1, got {beta}, {hard_negatives}")
+            raise ValueError(
+                f"c2f: need beta > 0 and hard_negatives >= 1, got {beta}, {hard_negatives}"
+            )
         self.alpha, self.beta, self.hard_negatives = alpha, beta, hard_negatives
 
     def loss(self, learner, batch, features_a, features_b):
@@ -182,7 +184,9 @@ class FewShotAdaptation(Phase):
         datamodule.setup(stage)
         shards = datamodule.shards["train"]
         if len(shards) < self.demos:
-            raise ValueError(f"fa: {self.demos} demos need as many train garments, got {len(shards)}")
+            raise ValueError(
+                f"fa: {self.demos} demos need as many train garments, got {len(shards)}"
+            )
         rng = np.random.default_rng([self.seed, 7])
         names = self.keypoints or sorted(shards[0].garment.keypoints)
         missing = [n for n in names if n not in shards[0].garment.keypoints]
