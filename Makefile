@@ -47,3 +47,9 @@ bench-garments: setup  ## ms per procedural garment, per category and resolution
 
 bench-sim: setup  ## simulator speed on this machine's device (GPU if there is one)
 	$(BIN)/python -m ugm.sim.bench
+
+.PHONY: tables
+RUNS ?= outputs
+OUT ?= outputs/tables.md
+tables: setup  ## Markdown tables like the paper's Tables 1-4 from the offline wandb runs under RUNS
+	$(BIN)/ugm-report --runs $(RUNS) --out $(OUT)
