@@ -8,7 +8,14 @@ import warnings
 
 import pytest
 
-from ugm.report import RunFileError, TruncatedRunWarning, build_tables, find_runs, read_run
+from ugm.report import (
+    Run,
+    RunFileError,
+    TruncatedRunWarning,
+    build_tables,
+    find_runs,
+    read_run,
+)
 from ugm.report.cli import main
 
 BIG = "x" * 70_000  # a history value longer than two 32 KiB blocks: split into first/middle/last
@@ -262,3 +269,37 @@ def test_cli_stops_at_a_corrupt_run_unless_told_to_skip(runs, tmp_path, capsys):
     captured = capsys.readouterr()
     assert "skipping" in captured.err and runs["fold_full"].path.name in captured.err
     assert "62% (48-75)" in captured.out
+
+
+def test_bad_values_are_skipped_with_their_reason(tmp_path):
+    def run(run_id, start, config, summary, job_type="evaluate"):
+        path = tmp_path / f"run-{run_id}.wandb"
+        return Run(
+            run_id,
+            path,
+            config=config,
+            summary=summary,
+            job_type=job_type,
+            start_time=start,
+            exit_code=0,
+        )
+
+    ours = _task("hang", "FLING", "dress", "ours")
+    runs = [
+        run("newer", 20.0, ours, {"success_rate": 0.25}),
+        run("older", 10.0, ours, {"success_rate": 0.75}),
+        run("above1", 30.0, ours, {"success_rate": 1.5}),
+        run("textrate", 30.0, ours, {"success_rate": "0.5"}),
+        run("noinit", 30.0, {**ours, "init": None}, {"success_rate": 0.5}),
+        run("abl", 30.0, _task("hang", "FLING", "dress", "random", ablation="w/o FA"), {}),
+        run("train", 30.0, {}, {}, job_type="train"),
+    ]
+    tables = build_tables(runs)
+    assert list(tables) == ["hang", "runs"]
+    assert _table(tables["hang"])[1]["ours"][4] == "25% [1]"  # FLING dress: the newer run
+    skipped = tables["runs"]
+    assert "summary['success_rate'] is 1.5, expected a fraction in [0, 1]" in skipped
+    assert "summary['success_rate'] is '0.5', expected a finite number" in skipped
+    assert "config['init'] is None, expected a string" in skipped
+    assert "ablations are tabulated for policy 'ours' only" in skipped
+    assert "not tabulated: 1 of job_type train" in skipped

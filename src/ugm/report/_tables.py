@@ -107,15 +107,6 @@ def build_tables(runs: list[Run]) -> dict[str, str]:
                 corr_results.append(_corr_result(run))
         except ValueError as e:
             skipped.append((run, str(e)))
-    for r in [r for r in task_results if r.ablation != "full" and r.policy != "ours"]:
-        skipped.append(
-            (
-                r.run,
-                f"ablation {r.ablation!r} of policy {r.policy!r}: ablations are "
-                "tabulated for policy 'ours' only",
-            )
-        )
-        task_results.remove(r)
     tables: dict[str, str] = {}
     full = [r for r in task_results if r.ablation == "full"]
     for task in _ordered({r.task for r in full}, TASK_ORDER):
@@ -136,6 +127,11 @@ def _task_result(run: Run) -> _TaskResult:
     for key in TASK_CONFIG_KEYS:
         if not isinstance(config.get(key), str):
             raise ValueError(f"config[{key!r}] is {config.get(key)!r}, expected a string")
+    if config["ablation"] != "full" and config["policy"] != "ours":
+        raise ValueError(
+            f"ablation {config['ablation']!r} of policy {config['policy']!r}: ablations are "
+            "tabulated for policy 'ours' only"
+        )
     strategy = config.get("strategy")
     if strategy is not None and not isinstance(strategy, str):
         raise ValueError(f"config['strategy'] is {strategy!r}, expected a string or None")
@@ -310,7 +306,7 @@ def _success_cell(found: list[_TaskResult] | None, where: str, notes: _Notes) ->
     extra = ""
     if shown.failed_episodes:
         of = f" of {shown.episodes}" if shown.episodes is not None else ""
-        extra = f"{shown.failed_episodes}{of} episodes failed to run"
+        extra = f"{shown.failed_episodes}{of} episodes failed (summary failed_episodes)"
     return notes.cell(text, where, [r.run for r in found], extra=extra)
 
 
