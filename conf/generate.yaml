@@ -2,12 +2,12 @@
 #   ugm-generate category=tops garments=200 states=20
 #   ugm-generate category=tops experiment=cpu
 defaults:
+  - _self_
   - paths: default
   - category: tops
   - data: selfplay
   - sim: default
   - experiment: null
-  - _self_
 
 garments: ${data.garments.train}   # train garments (val and test from data.garments)
 states: ${data.selfplay.states}    # self-play moves per garment

@@ -5,6 +5,7 @@
 # Stages: garments -> self-play data (simulator) -> correspondence training -> evaluation.
 # Each stage caches its output by its config, so a rerun resumes where the last one stopped.
 defaults:
+  - _self_
   - paths: default
   - category: tops
   - data: selfplay
@@ -15,7 +16,6 @@ defaults:
   - logger: offline
   - task: none
   - experiment: null
-  - _self_
 
 seed: 0
 resume: auto        # auto: the last checkpoint of an unfinished run with this config; or a path; or null

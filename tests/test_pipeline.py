@@ -2,21 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 
+from conftest import compose_train
 from ugm.data import make_garment_set
 from ugm.garments import CATEGORIES, Garment
 from ugm.garments.cli import main as garments_main
-from ugm.train import CONF_DIR, run
-
-
-def compose_train(*overrides: str):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("train", overrides=list(overrides))
 
 
 @pytest.mark.parametrize("category", CATEGORIES)
@@ -34,13 +30,25 @@ def test_unknown_category_is_a_clear_error():
         compose_train("category=jacket")
 
 
-def test_smoke_run_makes_garments_and_picture(tmp_path):
-    cfg = compose_train("experiment=smoke", f"paths.root_dir={tmp_path}")
-    out = run(cfg, tmp_path / "run")
-    assert (tmp_path / "run" / "garments.png").stat().st_size > 10_000
-    files = sorted((tmp_path / "data" / "garments").glob("*/*.npz"))
-    assert len(files) == sum(cfg.data.garments.values()) == 8
+def test_smoke_run_makes_every_output(smoke_run):
+    root, cfg, run_dir, out = smoke_run
+    assert (run_dir / "garments.png").stat().st_size > 10_000
+    assert (run_dir / "correspondence.png").stat().st_size > 10_000
+    files = sorted((root / "data" / "garments").glob("*/*.npz"))
+    assert len(files) == sum(cfg.data.garments.values()) == 6
     assert out["garment_set"].endswith("tops-tiny-gap0.008")
+    shards = sorted(Path(out["data"]).glob("*/*.npz"))
+    assert len(shards) == 6
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics == out["metrics"]
+    for method in ("ours", "untrained", "geometric"):
+        for kind in ("deform", "object"):
+            assert 0 <= metrics[f"{method}/{kind}/acc_5cm"] <= 1
+            assert metrics[f"{method}/{kind}/mean_error_cm"] > 0
+    # even a dozen steps beat the untrained network on held-out garments
+    assert metrics["ours/all/mean_error_cm"] < metrics["untrained/all/mean_error_cm"]
+    assert list((run_dir / "wandb").glob("offline-run-*/run-*.wandb"))
+    assert (run_dir / "csv" / "version_0" / "metrics.csv").is_file()
 
 
 def test_garment_set_resumes_and_splits_by_seed(tmp_path):

@@ -170,10 +170,10 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     )
     trainer.fit(learner, datamodule=datamodule, ckpt_path=resume)
     out = {"garment_set": str(garment_set.directory), "data": str(data.directory)}
+    model_path = run_dir / "model.ckpt"
+    trainer.save_checkpoint(model_path)  # every rank takes part; rank 0 writes
     if not trainer.is_global_zero:
         return out
-    model_path = run_dir / "model.ckpt"
-    trainer.save_checkpoint(model_path)
     device = "cuda" if torch.cuda.is_available() else "cpu"
     test = data.load("test")
     metrics = evaluate_correspondence(

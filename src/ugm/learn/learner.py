@@ -89,7 +89,7 @@ class CorrespondenceLearner(L.LightningModule):
         self._val.clear()
         for key, value in summarize(errors, kinds, prefix="val/").items():
             if not key.endswith("/queries"):
-                self.log(key, value, prog_bar=key == "val/all/mean_error_cm")
+                self.log(key, value, prog_bar=key == "val/all/mean_error_cm", sync_dist=True)
 
     def configure_optimizers(self):
         return torch.optim.Adam(

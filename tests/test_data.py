@@ -1,0 +1,100 @@
+"""Self-play shards and training pairs, on data the simulator made (the session's smoke run)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ugm.data import Shard, prepare_data
+from ugm.data.datamodule import SelfPlayDataModule
+from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset, make_pair, view
+
+
+def test_shards_hold_every_state(smoke_shards, smoke_run):
+    _, cfg, _, _ = smoke_run
+    for shard in smoke_shards.load("train"):
+        S = cfg.data.selfplay.states + 1
+        assert shard.num_states == S and shard.action_kinds[0] == "flat"
+        assert shard.points.shape == (S, cfg.data.selfplay.points, 3)
+        assert np.all(np.isnan(shard.actions[0])) and np.all(np.isfinite(shard.actions[1:]))
+        # the flat state is the garment itself; later states moved
+        lift = cfg.sim.cloth.particle_radius  # the simulator rests cloth on its particle radius
+        np.testing.assert_allclose(shard.flat_points(0) + [0, 0, lift], shard.points[0], atol=2e-3)
+        assert np.abs(shard.positions[1] - shard.positions[0]).max() > 0.05
+        # barycentrics put every observed point on its triangle in that state
+        rebuilt = shard.interpolate(shard.positions[1], 1)
+        assert np.abs(rebuilt - shard.points[1]).max() < 1e-3
+
+
+def test_shard_errors(tmp_path, smoke_shards):
+    with pytest.raises(FileNotFoundError, match=r"missing\.npz"):
+        Shard.load(tmp_path / "missing.npz")
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="not a self-play shard"):
+        Shard.load(tmp_path / "other.npz")
+    shard = smoke_shards.load("train")[0]
+    with pytest.raises(ValueError, match="'visible'"):
+        Shard(**{**shard.__dict__, "visible": shard.visible[:, :-1]})
+
+
+def test_positives_are_visible_true_correspondences(smoke_shards):
+    shards = smoke_shards.load("train")
+    config = PairConfig(points=1024, positives=16, negatives=8)
+    rng = np.random.default_rng(0)
+    shard = shards[0]
+    a, b = view(shard, 0, 1024, rng), view(shard, 1, 1024, rng)
+    pair = make_pair(a, b, DEFORM, config, rng)
+    assert pair["positive_valid"].all()
+    ia, ib = pair["positive_a"], pair["positive_b"]
+    gap = np.linalg.norm(a.flat[ia] - b.flat[ib], axis=1)
+    assert gap.max() < config.match_tolerance  # the same place on the flat garment
+    assert shard.visible[1][a.vertex_ids[ia]].all()  # seen in both views
+    assert pair["negative_b"].shape == (16, 8) and pair["negative_b"].max() < 1024
+
+    other = shards[1]
+    c = view(other, 1, 1024, rng)
+    pair = make_pair(a, c, OBJECT, config, rng)
+    ia, ib = pair["positive_a"][pair["positive_valid"]], pair["positive_b"][pair["positive_valid"]]
+    assert len(ia)
+    skeleton_a = list(shard.garment.skeleton)
+    k = [skeleton_a.index(v) for v in a.vertex_ids[ia]]  # which skeleton point each one is
+    assert np.array_equal(other.garment.skeleton[k], c.vertex_ids[ib])  # point k on both
+    assert shard.visible[0][a.vertex_ids[ia]].all() and other.visible[1][c.vertex_ids[ib]].all()
+
+
+def test_pair_dataset_and_datamodule(smoke_shards):
+    config = PairConfig(points=512, positives=4, negatives=6)
+    dataset = PairDataset(
+        smoke_shards.load("val") + smoke_shards.load("test"), config, length=6, seed=1, fixed=True
+    )
+    first, again = dataset[3], dataset[3]
+    assert all(np.array_equal(first[k], again[k]) for k in first)  # fixed pairs are fixed
+    module = SelfPlayDataModule(smoke_shards, config, batch_size=2, steps_per_epoch=2)
+    module.setup("fit")
+    with pytest.raises(ValueError, match="no training phase"):
+        module.train_dataloader()
+    module.pair_kinds.add("deform")
+    batch = next(iter(module.train_dataloader()))
+    assert batch["points_a"].shape == (2, 512, 3) and batch["points_a"].dtype == torch.float32
+    assert (batch["kind"] == DEFORM).all() and batch["same_garment"].all()
+    with pytest.raises(ValueError, match="pair kinds"):
+        PairDataset(smoke_shards.load("train"), config, length=1, kinds=("pose",))
+    with pytest.raises(ValueError, match=r"pairs\.points"):
+        PairConfig(points=0)
+    with pytest.raises(ValueError, match="unknown pairs setting"):
+        PairConfig.from_dict({"positive": 3})
+
+
+def test_generation_resumes(smoke_run):
+    _, cfg, _, out = smoke_run
+    _, data = prepare_data(cfg, progress=False)
+    assert str(data.directory) == out["data"]  # same config, same data set
+    kept = data.splits["train"][0].stat().st_mtime_ns
+    lost = data.splits["val"][0]
+    before = Shard.load(lost)
+    lost.unlink()  # as if the run died before this garment's shard was written
+    _, again = prepare_data(cfg, progress=False)
+    assert again.splits["train"][0].stat().st_mtime_ns == kept  # finished garments are kept
+    redone = Shard.load(lost)
+    assert redone.garment == before.garment and redone.num_states == before.num_states

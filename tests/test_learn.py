@@ -1,0 +1,168 @@
+"""The learner on simulated data: phases, overfitting one batch, checkpoints, resume, DDP."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from ugm.data.pairs import PairConfig, PairDataset
+from ugm.learn import (
+    CoarseToFine,
+    CorrespondenceLearner,
+    CrossDeformation,
+    CrossObject,
+    Descriptor,
+)
+from ugm.learn.phases import gather_points
+
+SMALL = {"centres": [256, 64, 16, 4], "neighbours": [32, 32, 16, 4]}
+
+
+@pytest.fixture(scope="module")
+def batch(smoke_shards):
+    """Two cross-deformation and two cross-object pairs."""
+    config = PairConfig(points=512, positives=12, negatives=24)
+    shards = smoke_shards.load("train")
+    items = [
+        PairDataset(shards, config, length=2, kinds=(kind,), seed=3, fixed=True)[i]
+        for kind in ("deform", "object")
+        for i in range(2)
+    ]
+    return torch.utils.data.default_collate(items)
+
+
+class _Learner(CorrespondenceLearner):
+    """The learner with its phases given directly (no Trainer)."""
+
+    def __init__(self, phases, **kw):
+        super().__init__(**kw)
+        self._phases = phases
+
+    def phases(self):
+        return self._phases
+
+    def log(self, *args, **kwargs):
+        pass
+
+
+def total_loss(learner, batch):
+    features_a, features_b = learner._features(batch)
+    terms = [p.loss(learner, batch, features_a, features_b) for p in learner.phases()]
+    return sum(t for t in terms if t is not None)
+
+
+def test_one_batch_is_learned(batch):
+    torch.manual_seed(0)
+    learner = _Learner([CrossDeformation(), CrossObject()], model=SMALL)
+    optimiser = torch.optim.Adam(learner.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(15):
+        loss = total_loss(learner, batch)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        losses.append(loss.item())
+    assert np.isfinite(losses).all()
+    assert losses[-1] < 0.7 * losses[0], losses
+
+
+def test_phase_terms(batch):
+    torch.manual_seed(0)
+    learner = _Learner([], model=SMALL)
+    features_a, features_b = learner._features(batch)
+    assert gather_points(features_a, batch["positive_a"]).shape == (4, 12, 512)
+    cd = CrossDeformation().loss(learner, batch, features_a, features_b)
+    assert cd is not None and torch.isfinite(cd) and cd > 0
+    # with no cross-object pair in it, CO has nothing to say about a deform-only batch
+    deform_only = {**batch, "kind": torch.zeros_like(batch["kind"])}
+    assert CrossObject().loss(learner, deform_only, features_a, features_b) is None
+    # an untrained net makes mistakes everywhere: C2F finds them and gives a finite term
+    c2f = CoarseToFine(alpha=-1.0, beta=0.05)
+    term = c2f.loss(learner, batch, features_a, features_b)
+    assert term is not None and torch.isfinite(term)
+    term.backward()
+    with pytest.raises(ValueError, match="start < stop"):
+        CrossDeformation(start=0.5, stop=0.5)
+    assert CoarseToFine(start=0.8).active(80, 100) and not CoarseToFine(start=0.8).active(79, 100)
+
+
+def test_checkpoint_is_plain_data_and_loads(smoke_run, smoke_shards):
+    _, _, run_dir, out = smoke_run
+    ckpt = torch.load(out["ckpt"], map_location="cpu", weights_only=True)
+    assert ckpt["hyper_parameters"]["category"] == "tops"
+    assert ckpt["hyper_parameters"]["phases"] == ["cd", "co", "c2f", "fa"]
+    d = Descriptor.load(out["ckpt"])
+    shard = smoke_shards.load("test")[0]
+    features = d.features(shard.points[1])
+    assert features.shape == (len(shard.points[1]), 512) and features.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(features, axis=1), 1.0, atol=1e-4)
+    index, score = d.match(features[:5], shard.points[1])
+    assert index.shape == (5,) and index.dtype == np.int64
+    np.testing.assert_allclose(score, 1.0, atol=1e-4)  # each point matches itself best
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        d.features(np.zeros((10, 2)))
+    with pytest.raises(ValueError, match="NaN"):
+        d.features(np.full((2000, 3), np.nan))
+    with pytest.raises(FileNotFoundError, match=r"nowhere\.ckpt"):
+        Descriptor.load(run_dir / "nowhere.ckpt")
+
+
+def _ugm_train(smoke_run, *overrides):
+    root, cfg, *_ = smoke_run
+    env = {**os.environ, "WANDB_SILENT": "true"}
+    cmd = [sys.executable, "-m", "ugm.train", "experiment=smoke", f"paths.root_dir={root}",
+           f"paths.data_dir={cfg.paths.data_dir}", *overrides]  # fmt: skip
+    return subprocess.Popen(cmd, env=env, cwd=root, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)  # fmt: skip
+
+
+def test_training_resumes_after_a_crash(smoke_run):
+    runs = smoke_run[0] / "outputs" / "train" / "tops"
+    overrides = ["trainer.max_steps=18", "logger.wandb.mode=disabled"]
+
+    def unfinished():
+        return [p.parent.parent for p in runs.glob("*/checkpoints/last.ckpt")
+                if not (p.parent.parent / "model.ckpt").exists()]  # fmt: skip
+
+    proc = _ugm_train(smoke_run, *overrides)
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not unfinished():
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)  # a crash: no clean shutdown
+    proc.wait()
+    crashed = unfinished()
+    assert len(crashed) == 1, "the killed run should have left a checkpoint and no model"
+    step = torch.load(crashed[0] / "checkpoints" / "last.ckpt", weights_only=True)["global_step"]
+    assert 0 < step < 18
+    proc = _ugm_train(smoke_run, *overrides)
+    log, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, log[-3000:]
+    assert f"resuming from {crashed[0]}" in log
+    done = [p for p in runs.glob("*/model.ckpt") if p.parent.name != "first"]
+    assert len(done) == 1
+    assert torch.load(done[0], weights_only=True)["global_step"] == 18
+
+
+def test_ddp_on_two_cpu_processes(smoke_run):
+    root, *_ = smoke_run
+    proc = _ugm_train(
+        smoke_run,
+        "trainer=ddp",
+        "trainer.accelerator=cpu",
+        "trainer.devices=2",
+        "trainer.max_steps=4",
+        "logger.wandb.mode=disabled",
+        "hydra.run.dir=outputs/ddp",
+    )
+    log, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, log[-3000:]
+    assert "distributed_backend=gloo" in log and "All distributed processes registered" in log
+    ckpt = torch.load(root / "outputs" / "ddp" / "model.ckpt", weights_only=True)
+    assert ckpt["global_step"] == 4
