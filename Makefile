@@ -47,3 +47,7 @@ bench-garments: setup  ## ms per procedural garment, per category and resolution
 
 bench-sim: setup  ## simulator speed on this machine's device (GPU if there is one)
 	$(BIN)/python -m ugm.sim.bench
+
+.PHONY: bench-train
+bench-train: setup  ## correspondence-network training step, sampling and query latency (GPU if there is one)
+	$(BIN)/python -m ugm.models.bench

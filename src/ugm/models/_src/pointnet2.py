@@ -17,7 +17,6 @@ import itertools
 from collections.abc import Sequence
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from ugm.models._src.sampling import (
@@ -215,7 +214,9 @@ class PointNet2(nn.Module):
             x = fp(levels_xyz[level], levels_xyz[level + 1], levels_features[level], x)
         batch, count, channels = x.shape
         x = self.head(x.reshape(batch * count, channels)).reshape(batch, count, -1)
-        return F.normalize(x.float(), dim=-1)  # (B, N, feature_dim)
+        # float32 norm and quotient, while autograd keeps x in its own (autocast) dtype
+        norm = torch.linalg.vector_norm(x, dim=-1, keepdim=True, dtype=torch.float32)  # (B, N, 1)
+        return x / norm.clamp_min(1e-12)  # (B, N, feature_dim) float32
 
 
 def match_features(
