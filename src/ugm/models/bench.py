@@ -117,7 +117,7 @@ def bench(
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
-        return loss
+        return loss.detach()
 
     model.train()
     for _ in range(2):  # warm-up: kernels compiled, allocator and cuDNN settled
