@@ -60,7 +60,9 @@ def farthest_point_sample_triton(points: torch.Tensor, n: int) -> torch.Tensor:
     batch, count, _ = points.shape
     nearest = torch.full((batch, count), float("inf"), device=points.device)  # (B, N)
     out = torch.empty(batch, n, dtype=torch.int64, device=points.device)  # (B, n)
-    block = min(2048, triton.next_power_of_2(count))
+    # Tuning knobs (untimed guesses): 4,096 lanes of 8 points per thread per block, so a
+    # 10,000-point cloud is 3 blocks a step; each step's cost is mostly its two reductions.
+    block = min(4096, triton.next_power_of_2(count))
     _farthest_point_sample_kernel[(batch,)](
         points,
         nearest,
@@ -68,7 +70,7 @@ def farthest_point_sample_triton(points: torch.Tensor, n: int) -> torch.Tensor:
         count,
         n,
         BLOCK=block,
-        num_warps=8 if block >= 1024 else 4,
+        num_warps=max(4, min(16, block // 256)),
         enable_fp_fusion=False,  # no FMA: the same float32 arithmetic as the torch fallback
     )
     return out
