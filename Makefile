@@ -53,3 +53,7 @@ RUNS ?= outputs
 OUT ?= outputs/tables.md
 tables: setup  ## Markdown tables like the paper's Tables 1-4 from the offline wandb runs under RUNS
 	$(BIN)/ugm-report --runs $(RUNS) --out $(OUT)
+
+.PHONY: bench-train
+bench-train: setup  ## correspondence-network training step, sampling and query latency (GPU if there is one)
+	$(BIN)/python -m ugm.models.bench
