@@ -33,8 +33,11 @@ format: setup
 	$(BIN)/ruff check --fix src tests plugins
 	$(BIN)/ruff format src tests plugins
 
+# The profile follows the machine (a GPU: the paper's scale; none: the 2-core CPU profile),
+# unless ARGS names an experiment itself.
+PROFILE ?= $(if $(shell command -v nvidia-smi 2>/dev/null),paper,cpu)
 train: setup
-	$(BIN)/ugm-train category=$(CATEGORY) $(ARGS)
+	$(BIN)/ugm-train category=$(CATEGORY) $(if $(findstring experiment=,$(ARGS)),,experiment=$(PROFILE)) $(ARGS)
 
 garments: setup  ## a picture of 16 garments of CATEGORY
 	$(BIN)/ugm-garments --category $(CATEGORY) -n 16 --out outputs/garments-$(CATEGORY).png
