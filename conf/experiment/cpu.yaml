@@ -8,12 +8,12 @@ category:
   resolution: tiny
 data:
   garments: {train: 8, val: 2, test: 3}
-  selfplay: {states: 4, points: 4096, worlds: 1, workers: 2}
-  pairs: {points: 4096}
+  selfplay: {states: 3, points: 3000, worlds: 1, workers: 2}
+  pairs: {points: 2048}
   batch_size: 4
   num_workers: 0
 trainer:
-  max_steps: 300
+  max_steps: 200
   steps_per_epoch: 100
   val_pairs: 16
   eval_pairs: 48

@@ -35,3 +35,17 @@ def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> Path:
 def write_json(path: str | os.PathLike, obj) -> Path:
     """Writes ``obj`` as indented JSON at ``path``, atomically."""
     return write_atomic(path, lambda f: json.dump(obj, f, indent=1), binary=False)
+
+
+def read_meta(data, keys, *, kind: str, source: str, version: int) -> dict:
+    """Checks that ``data`` (an open .npz or a dict) holds ``keys`` and a JSON ``meta`` entry of
+    format ``version``, and returns the metadata; ``kind`` and ``source`` name it in errors."""
+    missing = sorted({"meta", *keys} - set(data.keys()))
+    if missing:
+        raise ValueError(f"{source} is not a {kind} file: missing {missing}")
+    meta = json.loads(str(data["meta"]))
+    if meta.get("format_version") != version:
+        raise ValueError(
+            f"{source} has {kind} format {meta.get('format_version')!r}, this ugm reads {version}"
+        )
+    return meta

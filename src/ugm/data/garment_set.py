@@ -29,9 +29,14 @@ class GarmentSet:
     splits: dict[str, list[Path]]
 
     def load(self, split: str) -> list[Garment]:
-        if split not in self.splits:
-            raise ValueError(f"unknown split {split!r}: valid are {list(self.splits)}")
-        return [Garment.load(path) for path in self.splits[split]]
+        return [Garment.load(path) for path in split_paths(self.splits, split)]
+
+
+def split_paths(splits: dict[str, list[Path]], split: str) -> list[Path]:
+    """The paths of ``split``; ValueError naming the valid splits for an unknown one."""
+    if split not in splits:
+        raise ValueError(f"unknown split {split!r}: valid are {list(splits)}")
+    return splits[split]
 
 
 def make_garment_set(

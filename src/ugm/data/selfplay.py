@@ -25,7 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ugm._atomic import write_json
-from ugm.data.garment_set import SPLITS, GarmentSet
+from ugm.data.garment_set import SPLITS, GarmentSet, split_paths
 from ugm.data.shards import Shard
 from ugm.garments import Garment
 
@@ -89,9 +89,7 @@ class SelfPlaySet:
     splits: dict[str, list[Path]]
 
     def load(self, split: str) -> list[Shard]:
-        if split not in self.splits:
-            raise ValueError(f"unknown split {split!r}: valid are {list(self.splits)}")
-        return [Shard.load(path) for path in self.splits[split]]
+        return [Shard.load(path) for path in split_paths(self.splits, split)]
 
 
 def generate_selfplay(

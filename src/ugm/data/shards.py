@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ugm._atomic import save_npz
+from ugm._atomic import read_meta, save_npz
 from ugm.garments import Garment
 
 FORMAT_VERSION = 1
@@ -105,17 +105,13 @@ class Shard:
         if not path.is_file():
             raise FileNotFoundError(f"self-play shard {str(path)!r} does not exist")
         with np.load(path, allow_pickle=False) as data:
-            missing = {"meta", *STATE_ARRAYS} - set(data.files)
-            if missing:
-                raise ValueError(
-                    f"{str(path)!r} is not a self-play shard: missing {sorted(missing)}"
-                )
-            meta = json.loads(str(data["meta"]))
-            if meta.get("format_version") != FORMAT_VERSION:
-                raise ValueError(
-                    f"{str(path)!r} has shard format {meta.get('format_version')!r}, "
-                    f"this ugm reads {FORMAT_VERSION}"
-                )
+            meta = read_meta(
+                data,
+                STATE_ARRAYS,
+                kind="self-play shard",
+                source=repr(str(path)),
+                version=FORMAT_VERSION,
+            )
             garment = Garment.from_arrays(data, "garment/", source=repr(str(path)))
             arrays = {name: data[name] for name in STATE_ARRAYS}
         return cls(garment=garment, action_kinds=meta["action_kinds"], **arrays)

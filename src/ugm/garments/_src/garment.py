@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ugm._atomic import save_npz
+from ugm._atomic import read_meta, save_npz
 
 FORMAT_VERSION = 1
 
@@ -87,15 +87,13 @@ class Garment:
     def from_arrays(cls, data, prefix: str = "", *, source: str = "arrays") -> Garment:
         """Rebuilds a garment from :meth:`to_arrays` output (or an open .npz); ``source`` names
         it in errors."""
-        missing = {prefix + k for k in ("meta", *cls._ARRAYS)} - set(data.keys())
-        if missing:
-            raise ValueError(f"{source} is not a garment file: missing {sorted(missing)}")
-        meta = json.loads(str(data[prefix + "meta"]))
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"{source} has garment format {meta.get('format_version')!r}, "
-                f"this ugm reads {FORMAT_VERSION}"
-            )
+        meta = read_meta(
+            {k.removeprefix(prefix): data[k] for k in data.keys() if k.startswith(prefix)},
+            cls._ARRAYS,
+            kind="garment",
+            source=source,
+            version=FORMAT_VERSION,
+        )
         meta.pop("format_version")
         return cls(**meta, **{name: np.asarray(data[prefix + name]) for name in cls._ARRAYS})
 
