@@ -196,8 +196,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=None, help="timed steps (GPU 20, CPU 5)")
     parser.add_argument("--amp", choices=("bf16", "none"), default=None, help="GPU bf16, CPU none")
     parser.add_argument("--query-points", type=int, default=10_000)
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     parser.add_argument("--json", default=None, help="also write the result to this file")
     args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     gpu = torch.device(args.device).type == "cuda"
     result = bench(
         device=args.device,
