@@ -220,8 +220,7 @@ def test_pointnet2_rejects_bad_input():
 
 def test_model_config_builds_the_network():
     cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "conf/model/pointnet2.yaml"))
-    assert cfg.pop("points") >= 1024
-    model = PointNet2(**cfg)
+    model = PointNet2(**cfg)  # every key is a PointNet2 argument (the learner passes them all)
     assert model.centres == (1024, 256, 64, 16) and model.feature_dim == 512
 
 
