@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -98,3 +100,30 @@ def test_generation_resumes(smoke_run):
     assert again.splits["train"][0].stat().st_mtime_ns == kept  # finished garments are kept
     redone = Shard.load(lost)
     assert redone.garment == before.garment and redone.num_states == before.num_states
+
+
+def test_parts_split_the_garments(smoke_run):
+    from omegaconf import OmegaConf
+
+    from ugm.data import SelfPlayConfig, generate_selfplay, make_garment_set
+
+    _, cfg, _, out = smoke_run
+    data_dir = Path(cfg.paths.data_dir)
+    counts = OmegaConf.to_container(cfg.data.garments)
+    garments = make_garment_set("tops", counts, root=data_dir / "garments", resolution="tiny",
+                                progress=False)  # fmt: skip
+    selfplay = OmegaConf.to_container(cfg.data.selfplay)
+    odd = Path(out["data"]) / "train" / "000001.npz"
+    kept = odd.read_bytes()
+    odd.unlink()  # part 1's garment is missing: part 0 must not make it
+    try:
+        config = SelfPlayConfig.from_dict({**selfplay, "part": 0, "parts": 2})
+        data = generate_selfplay(garments, root=data_dir / "selfplay", progress=False,
+                                 sim_config=OmegaConf.to_container(cfg.sim), config=config)  # fmt: skip
+        assert str(data.directory) == out["data"]  # the parts fill one data set
+        assert [p.name for p in data.splits["train"]] == ["000000.npz", "000002.npz"]
+        assert not odd.exists()
+    finally:
+        odd.write_bytes(kept)
+    with pytest.raises(ValueError, match="part must be"):
+        SelfPlayConfig(part=2, parts=2)

@@ -14,6 +14,8 @@ selfplay:
   worlds: 64            # garments simulated at once (one Newton world each)
   workers: 1            # processes; on the CPU one per core (Warp runs one thread each)
   seed: 0
+  part: 0               # with parts > 1: this run makes garments part, part + parts, ... only
+  parts: 1              #   (ugm-generate -m data.selfplay.part=0,1,2,3 data.selfplay.parts=4)
 # Training pairs (ugm.data.PairConfig).
 pairs:
   points: 10000         # points per cloud fed to the network (subsampled from the stored ones)

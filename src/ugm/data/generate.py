@@ -2,7 +2,9 @@
 
     ugm-generate category=tops garments=200 states=20
     ugm-generate category=dress experiment=cpu
-    ugm-generate -m category=tops data.selfplay.seed=0,1   # Hydra multirun (any launcher)
+    ugm-generate -m category=tops data.selfplay.part=0,1,2,3 data.selfplay.parts=4
+        # a Hydra multirun: four runs on disjoint garments of one data set (with a launcher
+        # plugin such as hydra-submitit-launcher they run on four machines)
 
 ``ugm-train`` runs the same stage first, so this is for making data ahead of training (e.g. on
 many machines). Everything is cached by its config and resumes after an interruption.

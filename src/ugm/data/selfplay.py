@@ -44,6 +44,9 @@ class SelfPlayConfig:
         worlds: garments simulated at once in one simulator.
         workers: processes (each with its own simulator); use 1 on a GPU.
         seed: base seed of the moves and the camera sampling.
+        part, parts: this run makes garments ``part``, ``part + parts``, ... of each split
+            only, so ``parts`` runs (e.g. a Hydra multirun over ``part``, one per machine)
+            share the work on disjoint garments and fill the same data set.
     """
 
     states: int = 20
@@ -53,12 +56,16 @@ class SelfPlayConfig:
     worlds: int = 1
     workers: int = 1
     seed: int = 0
+    part: int = 0
+    parts: int = 1
 
     def __post_init__(self) -> None:
-        for name in ("states", "points", "worlds", "workers"):
+        for name in ("states", "points", "worlds", "workers", "parts"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"self-play {name} must be an int >= 1, got {value!r}")
+        if not 0 <= self.part < self.parts:
+            raise ValueError(f"self-play part must be in [0, parts={self.parts}), got {self.part}")
         if not 0.0 <= self.drop_probability <= 1.0:
             raise ValueError(
                 f"self-play drop_probability must be in [0, 1], got {self.drop_probability}"
@@ -105,7 +112,8 @@ def generate_selfplay(
 
     The shard directory is named by a hash of everything that shapes the data (the garment
     set, ``sim_config`` less its device, ``config`` less worlds and workers), so changing any of
-    it makes a new data set and rerunning the same one resumes it.
+    it makes a new data set and rerunning the same one resumes it. With ``config.parts > 1``
+    only this part's garments are made, and the returned set lists the shards that exist.
 
     Args:
         garment_set: the garments (``ugm.data.make_garment_set``).
@@ -118,7 +126,11 @@ def generate_selfplay(
     shaping = {
         "garments": garment_set.directory.name,
         "sim": {k: v for k, v in sim_config.items() if k != "device"},
-        "selfplay": {k: v for k, v in asdict(config).items() if k not in ("worlds", "workers")},
+        "selfplay": {
+            k: v
+            for k, v in asdict(config).items()
+            if k not in ("worlds", "workers", "part", "parts")
+        },
     }
     digest = hashlib.sha1(json.dumps(shaping, sort_keys=True).encode()).hexdigest()[:10]
     directory = Path(root) / f"{garment_set.directory.name}-{digest}"
@@ -130,8 +142,10 @@ def generate_selfplay(
     todo = [
         (garment, shard)
         for split in splits
-        for garment, shard in zip(garment_set.splits[split], shard_splits[split], strict=True)
-        if not shard.exists()
+        for i, (garment, shard) in enumerate(
+            zip(garment_set.splits[split], shard_splits[split], strict=True)
+        )
+        if i % config.parts == config.part and not shard.exists()
     ]
     batches = [todo[i : i + config.worlds] for i in range(0, len(todo), config.worlds)]
     bar = tqdm(total=len(todo), desc="self-play", unit="garment", disable=not progress)
@@ -147,6 +161,8 @@ def generate_selfplay(
                 future.result()
                 bar.update(len(futures[future]))
     bar.close()
+    if config.parts > 1:
+        shard_splits = {k: [p for p in v if p.exists()] for k, v in shard_splits.items()}
     return SelfPlaySet(directory, shard_splits)
 
 
