@@ -36,16 +36,41 @@ def _sim_config(profile: str, *, rack: bool, device: str, rod_radius: float | No
     return SimConfig.from_dict(values)
 
 
+class FrameRecorder:
+    """A ``GarmentSim.frame_callbacks`` entry that keeps the positions of some worlds.
+
+    Args:
+        sim: the simulator (the worlds' current positions are the first frame).
+        worlds: world indices to keep.
+        every: keep every n-th simulated frame.
+
+    Attributes:
+        frames: world -> list of (V, 3) positions, metres.
+    """
+
+    def __init__(self, sim, worlds, *, every: int = 2) -> None:
+        if every < 1:
+            raise ValueError(f"every must be >= 1 frame, got {every!r}")
+        self.every = every
+        q = sim.positions()
+        self.frames: dict[int, list[np.ndarray]] = {int(w): [q[w]] for w in worlds}
+
+    def __call__(self, sim) -> None:
+        if self.frames and sim.frames_simulated % self.every == 0:
+            self.keep(sim)
+
+    def keep(self, sim) -> None:
+        """Adds the current positions of the recorded worlds (e.g. the final state)."""
+        q = sim.positions()
+        for w, frames in self.frames.items():
+            frames.append(q[w])
+
+
 def record(sim, action: str, *, every: int = 2, seed: int = 0) -> tuple[list[np.ndarray], list]:
     """Runs ``action`` on world 0 of ``sim``, keeping world 0's positions every ``every``
     frames. Returns the frames (each (V, 3) metres) and the action's results."""
-    frames: list[np.ndarray] = [sim.positions()[0]]
-
-    def keep(sim) -> None:
-        if sim.frames_simulated % every == 0:
-            frames.append(sim.positions()[0])
-
-    sim.frame_callbacks.append(keep)
+    recorder = FrameRecorder(sim, [0], every=every)
+    sim.frame_callbacks.append(recorder)
     try:
         g, q = sim.garments[0], sim.positions()[0]
         kp = g.keypoints
@@ -67,9 +92,9 @@ def record(sim, action: str, *, every: int = 2, seed: int = 0) -> tuple[list[np.
             place = q[[kp[target]]][None].copy()
             results = sim.pick_place(q[[kp[name]]][None], place)
     finally:
-        sim.frame_callbacks.remove(keep)
-    frames.append(sim.positions()[0])
-    return frames, results
+        sim.frame_callbacks.remove(recorder)
+    recorder.keep(sim)
+    return recorder.frames[0], results
 
 
 def _pair(garment, upper, lower):

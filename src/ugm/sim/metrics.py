@@ -15,6 +15,7 @@ __all__ = [
     "HangResult",
     "coverage",
     "coverage_area",
+    "footprint_iou",
     "hang_check",
     "keypoint_distances",
     "mask_iou",
@@ -151,6 +152,70 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     if union == 0:
         return 1.0
     return np.count_nonzero(a & b) / union
+
+
+def footprint_iou(
+    positions: np.ndarray,
+    target: np.ndarray,
+    faces: np.ndarray,
+    *,
+    cell: float = 0.01,
+    angles: int = 72,
+    mirror: bool = True,
+) -> float:
+    """IoU of the table footprints of two states of one mesh, where they lie and how they are
+    turned set aside: the footprint of ``positions`` is centred on the target's and turned
+    (``angles`` even steps of a full turn, and mirrored if ``mirror``: a garment lying back-up
+    shows the mirror image) to the best IoU.
+
+    A footprint is the set of ``cell`` x ``cell`` squares of the table plane that the cloth
+    surface (sampled at most ``cell / 2`` apart) lies over, seen from above.
+
+    Args:
+        positions, target: (V, 3) two states of the mesh, metres.
+        faces: (F, 3) int triangles.
+        cell: grid cell side, m.
+        angles: rotations tried.
+        mirror: also try the mirror images.
+
+    Returns:
+        The best IoU, in [0, 1].
+
+    Raises:
+        ValueError: bad shapes, NaN, or a bad ``cell`` or ``angles``.
+    """
+    p, t = _points("positions", positions), _points("target", target)
+    if p.shape != t.shape:
+        raise ValueError(f"positions and target must have one shape, got {p.shape} and {t.shape}")
+    if not (np.isfinite(cell) and cell > 0.0):
+        raise ValueError(f"cell must be a finite number > 0 m, got {cell!r}")
+    if not isinstance(angles, int | np.integer) or angles < 1:
+        raise ValueError(f"angles must be an int >= 1, got {angles!r}")
+    faces = np.asarray(faces)
+    longest = max(
+        float(np.linalg.norm(q[faces] - q[np.roll(faces, 1, 1)], axis=-1).max()) for q in (p, t)
+    )
+    n = max(1, int(np.ceil(longest / (cell / 2))))
+    a = surface_samples(p, faces, n)[:, :2]
+    b = surface_samples(t, faces, n)[:, :2]
+    a, b = a - a.mean(axis=0), b - b.mean(axis=0)
+    half = max(np.linalg.norm(a, axis=1).max(), np.linalg.norm(b, axis=1).max()) + cell
+    size = int(np.ceil(2 * half / cell)) + 1
+
+    def raster(xy: np.ndarray) -> np.ndarray:
+        ij = np.clip(np.floor((xy + half) / cell).astype(np.int64), 0, size - 1)
+        mask = np.zeros((size, size), dtype=bool)
+        mask[ij[:, 0], ij[:, 1]] = True
+        return mask
+
+    goal = raster(b)
+    best = 0.0
+    for flip in (1.0, -1.0) if mirror else (1.0,):
+        mirrored = a * [flip, 1.0]
+        for theta in np.arange(angles) * (2 * np.pi / angles):
+            c, s = np.cos(theta), np.sin(theta)
+            best = max(best, mask_iou(raster(mirrored @ np.array([[c, s], [-s, c]])), goal))
+    return best
 
 
 def keypoint_distances(

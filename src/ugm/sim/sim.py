@@ -175,6 +175,41 @@ class GarmentSim:
             for w in range(self.world_count)
         ]
 
+    def set_positions(self, positions: list[np.ndarray | None]) -> None:
+        """Puts each world's particles at ``positions[w]`` (a (V_w, 3) array, metres, the world's
+        own frame), at rest, released and healthy; a ``None`` entry leaves that world as it is.
+        E.g. to restore a saved initial state."""
+        if len(positions) != self.world_count:
+            raise ValueError(
+                f"positions must have one entry per world ({self.world_count}), got {len(positions)}"
+            )
+        S = self.config.scale
+        q = self._state_0.particle_q.numpy().copy()
+        flags = self.model.particle_flags.numpy().copy()
+        slot = self._grasp_slot.numpy().copy()
+        for w, p in enumerate(positions):
+            if p is None:
+                continue
+            p = np.asarray(p, dtype=np.float64)
+            sl = slice(int(self._starts[w]), int(self._starts[w + 1]))
+            if p.shape != (sl.stop - sl.start, 3) or not np.all(np.isfinite(p)):
+                raise ValueError(
+                    f"positions[{w}] must be a finite ({sl.stop - sl.start}, 3) array, "
+                    f"got shape {p.shape}"
+                )
+            q[sl] = (p + self.world_offsets[w]) * S
+            flags[sl], slot[sl] = self._flags_rest[sl], -1
+            self.diverged[w], self._diverged_reason[w] = False, ""
+        for state in (self._state_0, self._state_1):
+            qd = state.particle_qd.numpy().copy()
+            for w, p in enumerate(positions):
+                if p is not None:
+                    qd[int(self._starts[w]) : int(self._starts[w + 1])] = 0.0
+            state.particle_q.assign(q.astype(np.float32))
+            state.particle_qd.assign(qd)
+        self.model.particle_flags.assign(flags)
+        self._grasp_slot.assign(slot)
+
     def velocities(self) -> list[np.ndarray]:
         """Particle velocities of each world: a list of (V_w, 3) float32 arrays, m/s."""
         qd = self._state_0.particle_qd.numpy() / self.config.scale
@@ -211,6 +246,7 @@ class GarmentSim:
         lift_height: float | None = None,
         speed: float | None = None,
         settle: bool = True,
+        active=None,
     ) -> list[ActionResult]:
         """Grasp at ``pick``, lift, carry over to ``place``, lower, release, settle.
 
@@ -219,13 +255,15 @@ class GarmentSim:
             lift_height: above the higher of pick and place, m (default from config).
             speed: gripper speed, m/s (default from config).
             settle: settle after releasing.
+            active: (W,) bool, the worlds that act (default all); the others are left alone
+                (their grippers stay open; their results say so) while the scene steps.
         """
         pick = self._points(pick, "pick")
         place = self._lowered_onto_cloth(pick, self._points(place, "place", arms=pick.shape[1]))
         lift = self.config.gripper.lift_height if lift_height is None else lift_height
         top = np.maximum(pick[..., 2], place[..., 2])[..., None] + lift
         waypoints = [pick, _with_z(pick, top), _with_z(place, top), place]
-        return self._grasp_move_release(pick, waypoints, speed=speed, settle=settle)
+        return self._grasp_move_release(pick, waypoints, speed=speed, settle=settle, active=active)
 
     def fling(
         self,
@@ -235,6 +273,7 @@ class GarmentSim:
         swing: float = 0.35,
         speed: float = 1.6,
         settle: bool = True,
+        active=None,
     ) -> list[ActionResult]:
         """Two-arm fling: grasp both points, lift, stretch the cloth between them until taut,
         swing forward (towards the side of the grasp line where most of the cloth lies), then
@@ -246,6 +285,7 @@ class GarmentSim:
                 garment's longest flat extent, clipped to [0.5, 1.2]).
             swing: forward and backward swing distance, m.
             speed: gripper speed during the swing, m/s.
+            active: (W,) bool, the worlds that act (default all), as for :meth:`pick_place`.
         """
         pick = self._points(pick, "pick", arms=2)
         q = self.positions()
@@ -270,17 +310,18 @@ class GarmentSim:
             back.append([[*(ends[a] - swing * ahead), 0.05] for a in range(2)])
         waypoints = [pick, *(np.asarray(x) for x in (lifted, spread, forward, back))]
         speeds = [self.config.gripper.speed, self.config.gripper.speed, speed, speed]
-        return self._grasp_move_release(pick, waypoints, speed=speeds, settle=settle)
+        return self._grasp_move_release(pick, waypoints, speed=speeds, settle=settle, active=active)
 
-    def drop(
-        self, *, height: float = 1.0, seed: int = 0, settle: bool = True
-    ) -> list[ActionResult]:
+    def drop(self, *, height: float = 1.0, seed=0, settle: bool = True) -> list[ActionResult]:
         """Lift each garment by a random top-surface point to ``height`` (m above the table),
-        release it, let it fall and settle."""
+        release it, let it fall and settle.
+
+        ``seed``: one int (world ``w`` draws from ``[seed, w]``) or one int per world (world
+        ``w`` draws from ``[seed[w]]`` alone, so its state does not depend on its index)."""
         q = self.positions()
         pick = np.zeros((self.world_count, 1, 3))
         for w in range(self.world_count):
-            rng = np.random.default_rng([seed, w])
+            rng = self._world_rng(seed, w)
             top = np.flatnonzero(q[w][:, 2] >= np.percentile(q[w][:, 2], 50))
             pick[w, 0] = q[w][rng.choice(top)]
         up = _with_z(pick, np.full(pick.shape[:2] + (1,), height))
@@ -289,17 +330,17 @@ class GarmentSim:
             pick, [pick, up, up], speed=None, settle=settle, extra_settle_frames=fall
         )
 
-    def random_deform(self, k: int, *, seed: int = 0, settle: bool = True) -> list[ActionResult]:
+    def random_deform(self, k: int, *, seed=0, settle: bool = True) -> list[ActionResult]:
         """``k`` random one-arm pick-and-place moves per world, as in the paper's self-play:
         pick a random keypoint; place it on a random point of the cloth at least 0.3 m away,
-        or shift it by 0.1-0.5 m in a random direction."""
+        or shift it by 0.1-0.5 m in a random direction. ``seed``: as for :meth:`drop`."""
         results = [ActionResult(True) for _ in range(self.world_count)]
         for move in range(k):
             q = self.positions()
             pick = np.zeros((self.world_count, 1, 3))
             place = np.zeros((self.world_count, 1, 3))
             for w, g in enumerate(self.garments):
-                rng = np.random.default_rng([seed, move, w])
+                rng = self._world_rng(seed, w, move)
                 names = sorted(g.keypoints)
                 pick[w, 0] = q[w][g.keypoints[names[rng.integers(len(names))]]]
                 far = np.flatnonzero(np.linalg.norm(q[w][:, :2] - pick[w, 0, :2], axis=1) > 0.3)
@@ -318,7 +359,13 @@ class GarmentSim:
         return results
 
     def hang(
-        self, pick, *, clearance: float = 0.15, drape: float = 0.5, settle: bool = True
+        self,
+        pick,
+        *,
+        clearance: float = 0.15,
+        drape: float = 0.5,
+        settle: bool = True,
+        active=None,
     ) -> list[ActionResult]:
         """Hang on the rack: grasp, lift above the rod, carry over it, lower behind it until
         about ``drape`` of the garment's length hangs behind, release, settle. Needs
@@ -328,6 +375,7 @@ class GarmentSim:
             pick: (W, A, 3) grasp points, m.
             clearance: how far above the rod the grasped points pass, m.
             drape: fraction of each garment's flat length (along y) lowered behind the rod.
+            active: (W,) bool, the worlds that act (default all), as for :meth:`pick_place`.
         """
         rack = self.config.rack
         if rack is None:
@@ -341,7 +389,7 @@ class GarmentSim:
         low = rack.rod_height - drape * length
         lowered = _with_z(beyond, np.broadcast_to(low[:, None, None], pick.shape[:2] + (1,)))
         return self._grasp_move_release(
-            pick, [pick, above, beyond, lowered], speed=None, settle=settle
+            pick, [pick, above, beyond, lowered], speed=None, settle=settle, active=active
         )
 
     # ----------------------------------------------------------------------- internals
@@ -402,6 +450,30 @@ class GarmentSim:
             raise ValueError(f"{name} holds NaN or infinite values")
         return arr
 
+    def _world_rng(self, seed, w: int, *keys: int) -> np.random.Generator:
+        """World ``w``'s generator: ``[seed, *keys, w]`` for one int seed, ``[seed[w], *keys]``
+        for one seed per world."""
+        if isinstance(seed, int | np.integer):
+            return np.random.default_rng([int(seed), *keys, w])
+        seeds = list(seed)
+        if len(seeds) != self.world_count or not all(
+            isinstance(s, int | np.integer) and s >= 0 for s in seeds
+        ):
+            raise ValueError(
+                f"seed must be an int or {self.world_count} ints >= 0 (one per world), got {seed!r}"
+            )
+        return np.random.default_rng([int(seeds[w]), *keys])
+
+    def _active(self, active) -> np.ndarray:
+        if active is None:
+            return np.ones(self.world_count, dtype=bool)
+        mask = np.asarray(active)
+        if mask.shape != (self.world_count,) or mask.dtype != np.bool_:
+            raise ValueError(
+                f"active must be a ({self.world_count},) bool array, got {mask.dtype} {mask.shape}"
+            )
+        return mask
+
     def _pick_validity(self, pick: np.ndarray, q: list[np.ndarray]):
         tol = self.config.gripper.pick_tolerance
         valid = np.ones(self.world_count, dtype=bool)
@@ -419,11 +491,16 @@ class GarmentSim:
         return valid, reasons
 
     def _grasp_move_release(
-        self, pick, waypoints, *, speed, settle, extra_settle_frames: int = 0
+        self, pick, waypoints, *, speed, settle, extra_settle_frames: int = 0, active=None
     ) -> list[ActionResult]:
         cfg, S = self.config, self.config.scale
         q = self.positions()
         valid, reasons = self._pick_validity(pick, q)
+        active = self._active(active)
+        for w in np.flatnonzero(~active & valid):
+            valid[w], reasons[w] = False, "left alone (not active)"
+        # an idle world's gripper stays where it is, so that it never lengthens the path
+        waypoints = [np.where(active[:, None, None], p, pick) for p in waypoints]
         path = _sample_path(
             waypoints, speed if speed is not None else cfg.gripper.speed, cfg.frame_dt
         )  # (F + 1, W, A, 3)

@@ -1,0 +1,35 @@
+# ugm-evaluate: a policy on a task, over seeded episodes on held-out garments.
+#   ugm-evaluate task=unfold category=tops policy=oracle init=DROP episodes=100
+#   ugm-evaluate task=fold strategy=thirds policy=ours ckpt=PATH init=FLING
+#   ugm-evaluate experiment=cpu sim=cpu task=hang policy=random episodes=4 worlds=2
+# Rerunning the same command resumes: results go to a directory named by the settings.
+defaults:
+  - paths: default
+  - category: tops
+  - data: selfplay
+  - sim: default
+  - initial: default
+  - logger: offline
+  - task: unfold
+  - experiment: null
+  - _self_
+policy: oracle        # ours | oracle | random
+strategy: null        # fold strategy (task=fold)
+init: ${task.init}    # FLAT | RAND | DROP | FLING, those the task allows
+episodes: 100
+worlds: 16            # episodes simulated together, one simulator world each
+seed: 0
+ckpt: null            # policy=ours: a checkpoint written by ugm-train
+demo: null            # policy=ours: a demo file; default: ugm-demo's path for the task
+ablation: full        # a label for the report (which model variant the checkpoint is)
+policy_device: ${sim.device}
+observe_points: 10000 # points per top-down observation
+gifs: 3               # rollout GIFs of the first episodes
+gif_every: 2          # keep every n-th simulated frame in them
+logger:
+  mode: offline       # wandb mode; never needs a login
+hydra:
+  run:
+    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}/${policy}-${init}-${ablation}-seed${seed}
+  job:
+    chdir: false

@@ -1,0 +1,12 @@
+# hang: pick the demonstrated point, carry it over the rack's rod, release, settle.
+name: hang
+init: RAND            # or FLING
+params:
+  clearance: 0.15     # m above the rod
+  drape: 0.5          # fraction of the garment's length lowered behind the rod
+rack:                 # merged into sim.rack (ugm.sim.RackConfig); the rod must be thicker than
+  rod_height: 1.1     # half the mesh edge length minus the particle radius
+  rod_y: 0.45
+  rod_length: 1.0
+  rod_radius: 0.02
+  post_radius: 0.02

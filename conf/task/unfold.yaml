@@ -1,0 +1,7 @@
+# unfold: fling with two arms (best of 4 candidate grasp pairs), at most 3 flings.
+name: unfold
+init: DROP            # or RAND
+params:
+  max_flings: 3
+  stop_coverage: 0.8      # stop flinging once normalised coverage exceeds this
+  success_coverage: 0.85  # success: final normalised coverage above this

@@ -1,0 +1,151 @@
+"""Console scripts of the task package.
+
+ugm-tasks                          # installed tasks and the packages that register them
+ugm-tasks fold.thirds unfold       # what those tasks are (imports only them)
+ugm-demo task=fold strategy=thirds category=tops [shots=5]
+ugm-evaluate task=unfold category=tops policy=oracle init=DROP episodes=100
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger("ugm.tasks")
+
+
+def _task_id_resolver(name, strategy=None) -> str:
+    """``${ugm_task_id:${task.name},${strategy}}`` in run directories (no checks here)."""
+    return f"{name}.{strategy}" if name == "fold" and strategy else str(name)
+
+
+OmegaConf.register_new_resolver("ugm_task_id", _task_id_resolver, replace=True)
+
+
+def tasks_main(argv: list[str] | None = None) -> int:
+    """``ugm-tasks``: list the installed tasks, or describe the named ones."""
+    from ugm.tasks.registry import installed_tasks, load_task
+
+    parser = argparse.ArgumentParser(
+        prog="ugm-tasks", description="Tasks installed in the entry-point group ugm.tasks."
+    )
+    parser.add_argument("names", nargs="*", help="describe these tasks (imports their modules)")
+    args = parser.parse_args(argv)
+    try:
+        entries = installed_tasks()
+        if not args.names:
+            width = max((len(n) for n in entries), default=4)
+            print(f"{'task':<{width}}  package (version)  object")
+            for e in entries.values():
+                print(f"{e.name:<{width}}  {e.package} ({e.version})  {e.value}")
+            return 0
+        for name in args.names:
+            task = load_task(name)
+            entry = entries[name]
+            print(f"{name}  [{entry.package} {entry.version}, {entry.value}]")
+            print(f"  {task.description}")
+            print(f"  categories: {', '.join(task.categories)}")
+            print(f"  initial states: {', '.join(task.init_kinds)}")
+            for category in task.categories:
+                for stage in task.stages(category):
+                    points = ", ".join(
+                        k if v == k else f"{k} = {v}" for k, v in stage.points.items()
+                    )
+                    print(f"  {category} {stage.name}: {points}")
+            print(f"  {task.success_rule()}")
+    except (ValueError, TypeError) as err:
+        print(f"ugm-tasks: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _conf_dir() -> Path:
+    from ugm.train import CONF_DIR
+
+    return CONF_DIR
+
+
+def evaluate_main() -> None:
+    """``ugm-evaluate`` (Hydra: ``conf/evaluate.yaml``)."""
+    import hydra
+
+    @hydra.main(config_path=str(_conf_dir()), config_name="evaluate", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        from ugm.tasks.harness import evaluate
+
+        run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
+        try:
+            evaluate(cfg, run_dir)
+        except ValueError as err:
+            log.error("%s", err)
+            raise SystemExit(2) from err
+
+    _main()
+
+
+def demo_main() -> None:
+    """``ugm-demo`` (Hydra: ``conf/demo.yaml``)."""
+    import hydra
+
+    @hydra.main(config_path=str(_conf_dir()), config_name="demo", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        try:
+            path = record(cfg)
+        except ValueError as err:
+            log.error("%s", err)
+            raise SystemExit(2) from err
+        print(f"wrote {path} and {path.with_suffix('.png')}")
+
+    _main()
+
+
+def record(cfg: DictConfig) -> Path:
+    """Records the demonstration set ``cfg`` (``conf/demo.yaml``) describes; returns its path.
+
+    Demo ``i`` is on training garment ``i``: the first from initial state ``init``, the others
+    from the task's own initial-state kinds in turn."""
+    from ugm.data import make_garment_set
+    from ugm.sim import SimConfig
+    from ugm.tasks.demos import MAX_SHOTS, draw_demos, record_demos
+    from ugm.tasks.harness import demo_path, episode_seed, task_sim_config
+    from ugm.tasks.initial import InitialOptions
+    from ugm.tasks.registry import load_task, task_id
+
+    name = task_id(cfg.task.name, cfg.get("strategy"))
+    task = load_task(name, **OmegaConf.to_container(cfg.task.get("params") or {}, resolve=True))
+    task.check_category(cfg.category.name)
+    shots = int(cfg.shots)
+    if not 1 <= shots <= MAX_SHOTS:
+        raise ValueError(f"shots must be in [1, {MAX_SHOTS}], got {shots}")
+    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
+    if counts.get("train", 0) < shots:
+        raise ValueError(f"shots={shots} needs data.garments.train >= {shots}")
+    garments = make_garment_set(
+        cfg.category.name,
+        counts,
+        root=Path(cfg.paths.data_dir) / "garments",
+        resolution=cfg.category.resolution,
+        layer_gap=cfg.category.layer_gap,
+        progress=False,
+    ).load("train")[:shots]
+    inits = [cfg.init] + [task.init_kinds[(i - 1) % len(task.init_kinds)] for i in range(1, shots)]
+    sim_config: SimConfig = task_sim_config(cfg, task)
+    demos = record_demos(
+        task,
+        garments,
+        inits=inits,
+        sim_config=sim_config,
+        seeds=[episode_seed(cfg.seed, 1_000_000 + i) for i in range(shots)],
+        observe_points=cfg.observe_points,
+        initial_options=InitialOptions(**OmegaConf.to_container(cfg.initial, resolve=True)),
+        cache_dir=Path(cfg.paths.data_dir) / "tasks",
+        resolution=str(cfg.category.resolution),
+    )
+    path = Path(cfg.out) if cfg.get("out") else demo_path(cfg, name, shots)
+    demos.save(path)
+    draw_demos(demos, path.with_suffix(".png"))
+    return path

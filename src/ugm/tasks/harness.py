@@ -1,0 +1,413 @@
+"""The evaluation harness behind ``ugm-evaluate``: seeded episodes on held-out garments, batched
+over simulator worlds, one JSON line per episode (an interrupted evaluation resumes), a summary
+table, a JSON summary and an offline wandb run, and rollout GIFs of the first episodes.
+
+Episode ``e`` runs on held-out garment ``e mod n`` from the initial state seeded by
+``(seed, e)``, whatever the policy or batch. Batches are fixed runs of ``worlds`` episodes; a
+batch whose episodes are all recorded is skipped on a rerun.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from ugm.tasks._io import write_json
+from ugm.tasks.demos import DemoSet
+from ugm.tasks.initial import InitialOptions, garment_key, make_initial_states
+from ugm.tasks.policies import POLICIES, make_policy
+from ugm.tasks.registry import load_task, task_id
+from ugm.tasks.task import Episodes, Outcome
+
+__all__ = [
+    "demo_path",
+    "episode_seed",
+    "evaluate",
+    "held_out_garments",
+    "read_episodes",
+    "task_sim_config",
+    "wilson_interval",
+]
+
+log = logging.getLogger("ugm.evaluate")
+
+EPISODES_FILE = "episodes.jsonl"
+SUMMARY_FILE = "summary.json"
+SETTINGS_FILE = "evaluation.json"
+
+
+def wilson_interval(successes: int, n: int, *, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a success rate (95% for z = 1.96); (0, 1) for n = 0."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The seed of episode ``episode`` of an evaluation seeded ``seed``."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def demo_path(cfg: DictConfig, name: str, shots: int = 1) -> Path:
+    """Where ``ugm-demo`` keeps the demonstrations of task ``name`` by default."""
+    res = cfg.category.resolution
+    return (
+        Path(cfg.paths.data_dir)
+        / "demos"
+        / name
+        / f"{cfg.category.name}-{res}-gap{cfg.category.layer_gap:g}-{shots}shot.npz"
+    )
+
+
+def read_episodes(path: Path) -> dict[int, dict]:
+    """Episode records of a JSONL file by episode; a torn last line (a killed run) is dropped
+    from the file so that appending goes on cleanly."""
+    if not path.is_file():
+        return {}
+    text = path.read_text()
+    lines = text.splitlines(keepends=True)
+    records, keep = {}, []
+    for line in lines:
+        try:
+            record = json.loads(line) if line.endswith("\n") else None
+        except json.JSONDecodeError:
+            record = None
+        if record is None:
+            continue
+        records[int(record["episode"])] = record
+        keep.append(line)
+    if len(keep) != len(lines):
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text("".join(keep))
+        os.replace(tmp, path)
+    return records
+
+
+def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = True) -> dict:
+    """Runs (or resumes) the evaluation ``cfg`` describes (``conf/evaluate.yaml``) and returns
+    its summary. Results go to ``run_dir``: ``episodes.jsonl``, ``summary.json``,
+    ``evaluation.json`` (the settings), ``rollouts/*.gif`` and ``wandb/``.
+
+    Raises:
+        ValueError: bad settings (an unknown task, policy, category or initial state), or a
+            ``run_dir`` holding results of different settings.
+    """
+    from tqdm import tqdm
+
+    from ugm.sim import GarmentSim
+
+    run_dir = Path(run_dir)
+    name = task_id(cfg.task.name, cfg.get("strategy"))
+    task = load_task(name, **OmegaConf.to_container(cfg.task.get("params") or {}, resolve=True))
+    category = cfg.category.name
+    task.check_category(category)
+    init = cfg.init
+    if init not in task.init_kinds:
+        raise ValueError(f"task {name!r} starts from init {list(task.init_kinds)}, not {init!r}")
+    if cfg.policy not in POLICIES:
+        raise ValueError(f"unknown policy {cfg.policy!r}: valid are {list(POLICIES)}")
+    n_episodes, worlds = int(cfg.episodes), int(cfg.worlds)
+    if n_episodes < 1 or worlds < 1:
+        raise ValueError(f"episodes and worlds must be >= 1, got {n_episodes} and {worlds}")
+    sim_config = task_sim_config(cfg, task)
+    options = InitialOptions(**OmegaConf.to_container(cfg.initial, resolve=True))
+    garments = held_out_garments(cfg)
+    settings = _settings(cfg, name, sim_config, options)
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _check_settings(run_dir / SETTINGS_FILE, settings)
+    episodes_file = run_dir / EPISODES_FILE
+    done = read_episodes(episodes_file)
+    policy = _policy(cfg, task, name, category)
+    cache_dir = Path(cfg.paths.data_dir) / "tasks"
+    todo_batches = [
+        list(range(b, min(b + worlds, n_episodes)))
+        for b in range(0, n_episodes, worlds)
+        if any(e not in done for e in range(b, min(b + worlds, n_episodes)))
+    ]
+    if done:
+        log.info("resuming %s: %d of %d episodes recorded", run_dir, len(done), n_episodes)
+    bar = tqdm(
+        total=n_episodes,
+        initial=sum(e < n_episodes for e in done),
+        desc=f"{name} {category} {cfg.policy} {init}",
+        unit="episode",
+        disable=not progress,
+    )
+    for batch in todo_batches:
+        batch_garments = [garments[e % len(garments)] for e in batch]
+        sim = GarmentSim(batch_garments, config=sim_config)
+        episodes = Episodes(
+            sim,
+            category=category,
+            seeds=[episode_seed(cfg.seed, e) for e in batch],
+            observe_points=cfg.observe_points,
+            cache_dir=cache_dir,
+        )
+        outcomes = _run_batch(cfg, task, policy, episodes, init, options, batch, run_dir)
+        with episodes_file.open("a") as f:
+            for w, e in enumerate(batch):
+                if e in done:
+                    continue
+                record = _record(e, episodes, w, outcomes[w])
+                f.write(json.dumps(record, default=_plain) + "\n")
+                done[e] = json.loads(json.dumps(record, default=_plain))
+                bar.update(1)
+            f.flush()
+            os.fsync(f.fileno())
+    bar.close()
+    summary = _summarise(cfg, task, name, done, n_episodes)
+    _report(cfg, task, summary, done, n_episodes, run_dir)
+    return summary
+
+
+def _run_batch(cfg, task, policy, episodes, init, options, batch, run_dir) -> list[Outcome]:
+    """Initial states, the rollout and the judgement of one batch; whatever raises fails the
+    batch's remaining episodes with the reason instead of stopping the evaluation."""
+    from ugm.sim.demo import FrameRecorder, write_animation
+
+    sim = episodes.sim
+    try:
+        make_initial_states(episodes, init, options=options, cache_dir=episodes.cache_dir)
+    except Exception as err:
+        log.exception("initial states of episodes %s failed", batch)
+        for w in range(episodes.world_count):
+            episodes.fail(w, f"initial state {init}: {type(err).__name__}: {err}")
+    shown = [w for w, e in enumerate(batch) if e < cfg.gifs]
+    recorder = FrameRecorder(sim, shown, every=cfg.gif_every)
+    sim.frame_callbacks.append(recorder)
+    try:
+        task.rollout(episodes, policy)
+    except Exception as err:
+        log.exception("rollout of episodes %s failed", batch)
+        for w in np.flatnonzero(episodes.active):
+            episodes.fail(int(w), f"rollout: {type(err).__name__}: {err}")
+    finally:
+        sim.frame_callbacks.remove(recorder)
+    recorder.keep(sim)
+    try:
+        outcomes = task.judge(episodes)
+    except Exception as err:
+        log.exception("judging episodes %s failed", batch)
+        outcomes = [Outcome(False, error=f"judge: {type(err).__name__}: {err}")] * len(batch)
+    for w in shown:
+        out = run_dir / "rollouts" / f"episode_{batch[w]:04d}.gif"
+        try:
+            write_animation(recorder.frames[w], sim.garments[w], out, rack=sim.config.rack)
+        except Exception:
+            log.exception("rollout animation %s failed", out)
+    return outcomes
+
+
+def _record(episode: int, episodes: Episodes, w: int, outcome: Outcome) -> dict:
+    failure = episodes.failures[w] or outcome.error
+    g = episodes.garments[w]
+    return {
+        "episode": episode,
+        "seed": episodes.seeds[w],
+        "garment": garment_key(g),
+        "garment_seed": int(g.seed),
+        "success": bool(outcome.success) and not failure,
+        "failed": bool(failure),
+        "reason": failure or outcome.reason,
+        "metrics": {} if failure else outcome.metrics,
+        "info": episodes.info[w],
+    }
+
+
+def _summarise(cfg, task, name: str, done: dict[int, dict], n_episodes: int) -> dict:
+    records = [done[e] for e in range(n_episodes) if e in done]
+    n = len(records)
+    wins = sum(r["success"] for r in records)
+    low, high = wilson_interval(wins, n)
+    outcomes = [Outcome(r["success"], r["metrics"], r["reason"]) for r in records]
+    return {
+        "task": name,
+        "strategy": cfg.get("strategy"),
+        "category": cfg.category.name,
+        "policy": cfg.policy,
+        "init": cfg.init,
+        "episodes": n,
+        "failed_episodes": sum(r["failed"] for r in records),
+        "success_rate": wins / n if n else float("nan"),
+        "success_ci_low": low,
+        "success_ci_high": high,
+        **task.summary(outcomes),
+        "success_rule": task.success_rule(),
+    }
+
+
+def _report(cfg, task, summary: dict, done: dict, n_episodes: int, run_dir: Path) -> None:
+    """Prints the summary table and the success rule, writes summary.json and logs the run to
+    wandb (offline by default) once all episodes are recorded."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"ugm-evaluate  {run_dir}", show_header=False)
+    table.add_column("what")
+    table.add_column("value")
+    for key in ("task", "category", "policy", "init", "episodes", "failed_episodes"):
+        table.add_row(key, str(summary[key]))
+    table.add_row(
+        "success rate [95% CI]",
+        f"{summary['success_rate']:.3f} [{summary['success_ci_low']:.3f}, "
+        f"{summary['success_ci_high']:.3f}]",
+    )
+    for key in task.summary_metrics:
+        table.add_row(key, f"{summary[key]:.4f}")
+    table.add_row("success rule", summary["success_rule"])
+    console = Console()
+    console.print(table)
+    failed = [r for e, r in sorted(done.items()) if e < n_episodes and r["failed"]]
+    for r in failed[:3]:
+        console.print(f"episode {r['episode']} failed: {r['reason']}")
+    complete = summary["episodes"] == n_episodes
+    path = run_dir / SUMMARY_FILE
+    before = json.loads(path.read_text()) if path.is_file() else {}
+    logged = complete and before.get("wandb_logged") and before.get("episodes") == n_episodes
+    if complete and not logged:
+        _log_wandb(cfg, summary, [done[e] for e in range(n_episodes)], run_dir)
+    write_json(path, {**_json_safe(summary), "complete": complete, "wandb_logged": complete})
+
+
+def _log_wandb(cfg, summary: dict, records: list[dict], run_dir: Path) -> None:
+    import wandb
+
+    mode = cfg.logger.get("mode", "offline")
+    os.environ.setdefault("WANDB_SILENT", "true")
+    run = wandb.init(
+        mode=mode,
+        dir=str(run_dir),
+        project="ugm",
+        job_type="evaluate",
+        config={
+            "task": cfg.task.name,
+            "strategy": cfg.get("strategy"),
+            "category": cfg.category.name,
+            "policy": cfg.policy,
+            "init": cfg.init,
+            "episodes": summary["episodes"],
+            "ckpt": cfg.get("ckpt"),
+            "ablation": cfg.get("ablation", "full"),
+            "task_id": summary["task"],
+            "seed": cfg.seed,
+            "resolution": str(cfg.category.resolution),
+        },
+    )
+    for r in records:
+        run.log({"episode": r["episode"], "success": float(r["success"]), **r["metrics"]})
+    keys = {k: v for k, v in summary.items() if isinstance(v, int | float)}
+    run.summary.update({k: v for k, v in keys.items() if not _is_nan(v)})
+    run.summary["success_rule"] = summary["success_rule"]
+    run.finish()
+
+
+def _policy(cfg, task, name: str, category: str):
+    demos = None
+    if cfg.policy == "ours":
+        path = Path(cfg.demo) if cfg.get("demo") else demo_path(cfg, name)
+        if not path.is_file():
+            raise ValueError(
+                f"policy=ours needs demonstrations: none at {path}; record them with "
+                f"`ugm-demo task={cfg.task.name} category={category}"
+                + (f" strategy={cfg.strategy}`" if cfg.get("strategy") else "`")
+                + " or pass demo=PATH"
+            )
+        demos = DemoSet.load(path)
+        demos.check_for(task, category)
+    return make_policy(
+        cfg.policy, seed=cfg.seed, ckpt=cfg.get("ckpt"), demos=demos, device=cfg.policy_device
+    )
+
+
+def task_sim_config(cfg, task):
+    from ugm.sim import SimConfig
+
+    values = OmegaConf.to_container(cfg.sim, resolve=True)
+    if task.needs_rack:
+        rack = OmegaConf.to_container(cfg.task.get("rack") or {}, resolve=True)
+        values["rack"] = {**(values.get("rack") or {}), **rack}
+    return SimConfig.from_dict(values)
+
+
+def held_out_garments(cfg) -> list:
+    from ugm.data import make_garment_set
+
+    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
+    garment_set = make_garment_set(
+        cfg.category.name,
+        counts,
+        root=Path(cfg.paths.data_dir) / "garments",
+        resolution=cfg.category.resolution,
+        layer_gap=cfg.category.layer_gap,
+        progress=False,
+    )
+    garments = garment_set.load("test")
+    if not garments:
+        raise ValueError("the garment set has no test garments: set data.garments.test >= 1")
+    return garments
+
+
+def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
+    """What the results depend on: a rerun with other values must not append to them."""
+    from dataclasses import asdict
+
+    return _json_safe(
+        {
+            "task": name,
+            "task_params": OmegaConf.to_container(cfg.task, resolve=True),
+            "category": OmegaConf.to_container(cfg.category, resolve=True),
+            "garments": OmegaConf.to_container(cfg.data.garments, resolve=True),
+            "policy": cfg.policy,
+            "init": cfg.init,
+            "seed": cfg.seed,
+            "ckpt": cfg.get("ckpt"),
+            "demo": cfg.get("demo"),
+            "ablation": cfg.get("ablation", "full"),
+            "observe_points": cfg.observe_points,
+            "initial": asdict(options),
+            "sim": asdict(sim_config),
+        }
+    )
+
+
+def _check_settings(path: Path, settings: dict) -> None:
+    if path.is_file():
+        before = json.loads(path.read_text())
+        changed = sorted(
+            k for k in settings.keys() | before.keys() if settings.get(k) != before.get(k)
+        )
+        if changed:
+            raise ValueError(
+                f"{path.parent} holds results of other settings (changed: {changed}); "
+                "choose another run directory (hydra.run.dir=...) or delete it"
+            )
+    else:
+        write_json(path, settings)
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def _json_safe(value):
+    """``value`` with NaN as None, tuples as lists and numpy numbers as Python ones."""
+    text = json.dumps(value, default=_plain)
+    return json.loads(text, parse_constant=lambda _: None)
+
+
+def _is_nan(value) -> bool:
+    return isinstance(value, float) and math.isnan(value)

@@ -1,0 +1,126 @@
+"""Policies: how a stage's named points are found in an observation.
+
+- ``oracle``: ground truth through traced vertex ids (an upper bound): for each point, the
+  observed point whose traced vertex lies nearest, on the garment laid flat, to the point's
+  ground-truth place, among points whose vertex the camera sees. Score: minus that distance (m).
+- ``random``: uniformly random observed points, random scores.
+- ``ours``: a learned descriptor (``ugm.learn.Descriptor``) and a demonstration: each demo
+  point's feature is matched to its most similar observed point. Score: cosine similarity.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ugm.tasks.task import Episodes, Stage, flat_xy
+
+if TYPE_CHECKING:
+    from ugm.sim import Observation
+    from ugm.tasks.demos import DemoSet
+
+__all__ = ["POLICIES", "OraclePolicy", "OursPolicy", "RandomPolicy", "make_policy"]
+
+POLICIES = ("ours", "oracle", "random")
+
+
+class OraclePolicy:
+    """Ground-truth keypoints through the camera's traced vertex ids."""
+
+    name = "oracle"
+
+    def select(
+        self, episodes: Episodes, world: int, stage_index: int, stage: Stage, obs: Observation
+    ) -> tuple[np.ndarray, np.ndarray]:
+        garment = episodes.garments[world]
+        seen = np.flatnonzero(obs.visible[obs.vertex_ids])
+        candidates = seen if len(seen) else np.arange(len(obs.points))
+        flat = garment.vertices[obs.vertex_ids[candidates], :2].astype(np.float64)  # (C, 2)
+        targets = np.stack([flat_xy(ref, garment) for ref in stage.points.values()])  # (P, 2)
+        d = np.linalg.norm(targets[:, None] - flat[None], axis=-1)  # (P, C)
+        best = np.argmin(d, axis=1)
+        return candidates[best], -d[np.arange(len(targets)), best].astype(np.float32)
+
+
+class RandomPolicy:
+    """Random observed points; each episode and stage draws from its own seed."""
+
+    name = "random"
+
+    def __init__(self, *, seed: int = 0) -> None:
+        self.seed = int(seed)
+        self._calls: dict[tuple[int, int], int] = {}
+
+    def select(
+        self, episodes: Episodes, world: int, stage_index: int, stage: Stage, obs: Observation
+    ) -> tuple[np.ndarray, np.ndarray]:
+        key = (episodes.seeds[world], stage_index)
+        self._calls[key] = self._calls.get(key, -1) + 1
+        rng = np.random.default_rng([self.seed, *key, self._calls[key]])
+        P = len(stage.points)
+        return rng.integers(len(obs.points), size=P), rng.random(P).astype(np.float32)
+
+
+class OursPolicy:
+    """A learned descriptor matched against demonstrations.
+
+    Args:
+        ckpt: a checkpoint written by ``ugm-train``.
+        demos: the demonstrations of the task (one or a few-shot set); each stage's query
+            feature per point is the normalised mean of the demos' features at that point.
+        device: torch device of the descriptor.
+    """
+
+    name = "ours"
+
+    def __init__(self, ckpt, demos: DemoSet, *, device: str = "cpu") -> None:
+        from ugm.learn import Descriptor
+
+        self.descriptor = Descriptor.load(ckpt, device=device)
+        self.demos = demos
+        self._queries: dict[int, np.ndarray] = {}
+
+    def query(self, stage_index: int, stage: Stage) -> np.ndarray:
+        """(P, D) unit query features of the stage's points, from the demonstrations."""
+        if stage_index not in self._queries:
+            feats = []
+            for demo in self.demos.demos:
+                recorded = demo.stages[stage_index]
+                if recorded.point_names != stage.point_names:
+                    raise ValueError(
+                        f"demo stage {stage_index} has points {list(recorded.point_names)}, the "
+                        f"task's stage {stage.name!r} has {list(stage.point_names)}: record the "
+                        "demo again (ugm-demo)"
+                    )
+                f = self.descriptor.features(recorded.points)  # (N, D)
+                feats.append(f[recorded.indices])  # (P, D)
+            mean = np.mean(feats, axis=0)
+            self._queries[stage_index] = mean / np.linalg.norm(mean, axis=1, keepdims=True)
+        return self._queries[stage_index]
+
+    def select(
+        self, episodes: Episodes, world: int, stage_index: int, stage: Stage, obs: Observation
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return self.descriptor.match(self.query(stage_index, stage), obs.points)
+
+
+def make_policy(
+    name: str, *, seed: int = 0, ckpt=None, demos: DemoSet | None = None, device: str = "cpu"
+):
+    """The policy called ``name`` (one of :data:`POLICIES`).
+
+    Raises:
+        ValueError: an unknown name, or ``ours`` without a checkpoint or demonstrations.
+    """
+    if name == "oracle":
+        return OraclePolicy()
+    if name == "random":
+        return RandomPolicy(seed=seed)
+    if name == "ours":
+        if ckpt is None:
+            raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
+        if demos is None:
+            raise ValueError("policy=ours needs demonstrations (ugm-demo records them)")
+        return OursPolicy(ckpt, demos, device=device)
+    raise ValueError(f"unknown policy {name!r}: valid are {list(POLICIES)}")

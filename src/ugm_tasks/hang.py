@@ -1,0 +1,94 @@
+"""``hang``: hang the garment on a rack (paper Section 5).
+
+Pick the demonstrated point, lift it above the rod, carry it over, lower it behind until about
+``drape`` of the garment's length hangs there, release, settle. Success: no particle touches the
+table and the garment is held by the rod.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ugm.tasks import Episodes, Outcome, Stage, Task
+
+HANG_POINT = {
+    "tops": "neck_back_center",
+    "dress": "neck_back_center",
+    "trousers": "waist_back_center",
+}
+
+
+@dataclass(frozen=True)
+class Hang(Task):
+    """Hang on the rack's rod.
+
+    Attributes:
+        clearance: how far above the rod the grasped point passes, m.
+        drape: fraction of the garment's flat length lowered behind the rod.
+        contact_tol: a particle below this height touches the table, m.
+        hold_tol: a particle within the rod radius plus this of the rod's axis rests on it, m.
+    """
+
+    clearance: float = 0.15
+    drape: float = 0.5
+    contact_tol: float = 0.01
+    hold_tol: float = 0.03
+
+    summary_metrics: ClassVar[dict[str, str]] = {
+        "hang_rate": "held",
+        "table_contact_rate": "touching_table",
+        "mean_lowest_point": "min_z",
+    }
+
+    def stages(self, category: str) -> tuple[Stage, ...]:
+        self.check_category(category)
+        return (Stage("pick", {"hang_point": HANG_POINT[category]}),)
+
+    def act(self, episodes: Episodes, stage_index: int, points, scores):
+        return episodes.sim.hang(
+            points[:, :1],
+            clearance=self.clearance,
+            drape=self.drape,
+            active=episodes.active.copy(),
+        )
+
+    def judge(self, episodes: Episodes) -> list[Outcome]:
+        from ugm.sim import metrics
+
+        rack = episodes.sim.config.rack
+        ends = [(s * rack.rod_length / 2, rack.rod_y, rack.rod_height) for s in (-1, 1)]
+        out = []
+        for q in episodes.sim.positions():
+            check = metrics.hang_check(
+                q,
+                rod_start=np.array(ends[0]),
+                rod_end=np.array(ends[1]),
+                rod_radius=rack.rod_radius,
+                contact_tol=self.contact_tol,
+                hold_tol=self.hold_tol,
+            )
+            values = {
+                "held": float(check.held_by_rod),
+                "touching_table": float(check.touching_table),
+                "min_z": check.min_z,
+            }
+            out.append(Outcome(check.success, values, check.reason))
+        return out
+
+    def success_rule(self) -> str:
+        return (
+            f"success: no particle below {self.contact_tol} m (the table) and some particle within "
+            f"the rod radius + {self.hold_tol} m of the rod's axis, after release and settling"
+        )
+
+
+HANG = Hang(
+    name="hang",
+    categories=("tops", "dress", "trousers"),
+    init_kinds=("RAND", "FLING"),
+    description="pick the demonstrated point, carry it over the rack's rod, release",
+    needs_rack=True,
+)
