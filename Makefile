@@ -36,6 +36,10 @@ format: setup
 train: setup
 	$(BIN)/ugm-train category=$(CATEGORY) $(ARGS)
 
+.PHONY: evaluate
+evaluate: setup  ## a policy on a task, e.g. ARGS='task=unfold policy=oracle init=DROP'
+	$(BIN)/ugm-evaluate category=$(CATEGORY) $(ARGS)
+
 garments: setup  ## a picture of 16 garments of CATEGORY
 	$(BIN)/ugm-garments --category $(CATEGORY) -n 16 --out outputs/garments-$(CATEGORY).png
 

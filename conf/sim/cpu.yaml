@@ -11,3 +11,4 @@ iterations: 4
 settle_frames: 20
 gripper:
   speed: 1.2
+  fling_speed: 1.0   # a 1.6 m/s swing at 300 substeps/s leaves a flung top folded over itself

@@ -28,6 +28,7 @@ gripper:
   pick_tolerance: 0.04
   speed: 0.6
   lift_height: 0.12
+  fling_speed: 1.6     # m/s during a fling's swing
 rack: null
 camera:
   height: 2.5

@@ -62,9 +62,14 @@ class GripperConfig:
             a mesh coarser than this the gripper takes the nearest ring (1.1 edge lengths),
             so that a single particle never carries the garment.
         grasp_depth: of those, the ones within this depth below the topmost are attached, m.
-        pick_tolerance: a pick point farther than this from every particle is invalid, m.
+        pick_tolerance: a pick point farther than this from every particle is invalid, m (on
+            a mesh coarser than this, one edge length).
         speed: gripper travel speed, m/s.
         lift_height: how high pick-and-place lifts above the higher of pick and place, m.
+        fling_speed: gripper speed during a fling's swing, m/s. The cloth whips faster than
+            the grippers, so this must stay well below the solver's speed cap (see
+            ``ClothConfig.self_contact_gap``): with 300 substeps/s a 1.6 m/s swing leaves a
+            flung top folded over itself, 1.0 m/s lays it flat.
     """
 
     grasp_radius: float = 0.025
@@ -72,6 +77,7 @@ class GripperConfig:
     pick_tolerance: float = 0.04
     speed: float = 0.6
     lift_height: float = 0.12
+    fling_speed: float = 1.6
 
 
 @dataclass(frozen=True)

@@ -271,7 +271,7 @@ class GarmentSim:
         *,
         height: float | None = None,
         swing: float = 0.35,
-        speed: float = 1.6,
+        speed: float | None = None,
         settle: bool = True,
         active=None,
     ) -> list[ActionResult]:
@@ -284,7 +284,7 @@ class GarmentSim:
             height: lift height of the grippers above the table, m (default: 0.9 x the
                 garment's longest flat extent, clipped to [0.5, 1.2]).
             swing: forward and backward swing distance, m.
-            speed: gripper speed during the swing, m/s.
+            speed: gripper speed during the swing, m/s (default ``gripper.fling_speed``).
             active: (W,) bool, the worlds that act (default all), as for :meth:`pick_place`.
         """
         pick = self._points(pick, "pick", arms=2)
@@ -309,7 +309,8 @@ class GarmentSim:
             forward.append([[*(ends[a] + swing * ahead), h] for a in range(2)])
             back.append([[*(ends[a] - swing * ahead), 0.05] for a in range(2)])
         waypoints = [pick, *(np.asarray(x) for x in (lifted, spread, forward, back))]
-        speeds = [self.config.gripper.speed, self.config.gripper.speed, speed, speed]
+        swing_speed = self.config.gripper.fling_speed if speed is None else speed
+        speeds = [self.config.gripper.speed, self.config.gripper.speed, swing_speed, swing_speed]
         return self._grasp_move_release(pick, waypoints, speed=speeds, settle=settle, active=active)
 
     def drop(self, *, height: float = 1.0, seed=0, settle: bool = True) -> list[ActionResult]:
@@ -475,18 +476,22 @@ class GarmentSim:
         return mask
 
     def _pick_validity(self, pick: np.ndarray, q: list[np.ndarray]):
-        tol = self.config.gripper.pick_tolerance
         valid = np.ones(self.world_count, dtype=bool)
         reasons = [""] * self.world_count
         for w in range(self.world_count):
             if self.diverged[w]:
                 valid[w], reasons[w] = False, self._diverged_reason[w]
                 continue
+            # a point on the cloth's surface (e.g. an observed one) lies within an edge length
+            # of a vertex, however coarse the mesh
+            tol = max(self.config.gripper.pick_tolerance, self.garments[w].edge_length)
             for a in range(pick.shape[1]):
                 d = float(np.linalg.norm(q[w] - pick[w, a], axis=1).min())
                 if d > tol:
                     valid[w] = False
-                    reasons[w] = f"arm {a} pick point is {d:.3f} m from the cloth (bound {tol} m)"
+                    reasons[w] = (
+                        f"arm {a} pick point is {d:.3f} m from the cloth (bound {tol:.3f} m)"
+                    )
                     break
         return valid, reasons
 

@@ -108,44 +108,10 @@ def record(cfg: DictConfig) -> Path:
 
     Demo ``i`` is on training garment ``i``: the first from initial state ``init``, the others
     from the task's own initial-state kinds in turn."""
-    from ugm.data import make_garment_set
-    from ugm.sim import SimConfig
-    from ugm.tasks.demos import MAX_SHOTS, draw_demos, record_demos
-    from ugm.tasks.harness import demo_path, episode_seed, task_sim_config
-    from ugm.tasks.initial import InitialOptions
-    from ugm.tasks.registry import load_task, task_id
+    from ugm.tasks import configured
 
-    name = task_id(cfg.task.name, cfg.get("strategy"))
-    task = load_task(name, **OmegaConf.to_container(cfg.task.get("params") or {}, resolve=True))
-    task.check_category(cfg.category.name)
+    task, name = configured.configured_task(cfg)
     shots = int(cfg.shots)
-    if not 1 <= shots <= MAX_SHOTS:
-        raise ValueError(f"shots must be in [1, {MAX_SHOTS}], got {shots}")
-    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
-    if counts.get("train", 0) < shots:
-        raise ValueError(f"shots={shots} needs data.garments.train >= {shots}")
-    garments = make_garment_set(
-        cfg.category.name,
-        counts,
-        root=Path(cfg.paths.data_dir) / "garments",
-        resolution=cfg.category.resolution,
-        layer_gap=cfg.category.layer_gap,
-        progress=False,
-    ).load("train")[:shots]
-    inits = [cfg.init] + [task.init_kinds[(i - 1) % len(task.init_kinds)] for i in range(1, shots)]
-    sim_config: SimConfig = task_sim_config(cfg, task)
-    demos = record_demos(
-        task,
-        garments,
-        inits=inits,
-        sim_config=sim_config,
-        seeds=[episode_seed(cfg.seed, 1_000_000 + i) for i in range(shots)],
-        observe_points=cfg.observe_points,
-        initial_options=InitialOptions(**OmegaConf.to_container(cfg.initial, resolve=True)),
-        cache_dir=Path(cfg.paths.data_dir) / "tasks",
-        resolution=str(cfg.category.resolution),
-    )
-    path = Path(cfg.out) if cfg.get("out") else demo_path(cfg, name, shots)
-    demos.save(path)
-    draw_demos(demos, path.with_suffix(".png"))
-    return path
+    demos = configured.record_demo_set(cfg, task, name, shots=shots, init=cfg.init, seed=cfg.seed)
+    path = Path(cfg.out) if cfg.get("out") else configured.demo_path(cfg, name, shots)
+    return configured.save_demo_set(demos, path)

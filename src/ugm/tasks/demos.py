@@ -17,7 +17,7 @@ import numpy as np
 
 from ugm.tasks._io import write_npz
 from ugm.tasks.policies import OraclePolicy
-from ugm.tasks.task import Episodes, Task
+from ugm.tasks.task import Episodes, Task, flat_xy
 
 __all__ = ["Demo", "DemoSet", "DemoStage", "record_demos"]
 
@@ -188,7 +188,9 @@ def record_demos(
         make_initial_states(episodes, init, options=initial_options, cache_dir=cache_dir)
         recorded: list = []
 
-        def keep(k, stage, w, obs, indices, scores, recorded=recorded):
+        def keep(k, stage, w, obs, indices, scores, recorded=recorded, garment=garment):
+            seen = garment.vertices[obs.vertex_ids[indices], :2]
+            places = np.stack([flat_xy(ref, garment) for ref in stage.points.values()])
             recorded.append(
                 DemoStage(
                     stage.name,
@@ -196,7 +198,7 @@ def record_demos(
                     obs.points.astype(np.float32),
                     obs.vertex_ids.astype(np.int64),
                     indices.astype(np.int64),
-                    (-scores).astype(np.float32),
+                    np.linalg.norm(seen - places, axis=1).astype(np.float32),
                 )
             )
 

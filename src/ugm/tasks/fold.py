@@ -103,10 +103,14 @@ class FoldStrategy(Task):
     def judge(self, episodes: Episodes) -> list[Outcome]:
         from ugm.sim import metrics
 
-        targets = self.targets(episodes)
+        ran = [w for w in range(episodes.world_count) if not episodes.failures[w]]
+        targets = dict(zip(ran, self.targets(episodes, ran), strict=True))
         final = episodes.sim.positions()
         out = []
         for w, g in enumerate(episodes.garments):
+            if w not in targets:
+                out.append(Outcome(False, error=episodes.failures[w]))
+                continue
             target, error = targets[w]
             if error:
                 out.append(Outcome(False, error=f"target fold: {error}"))
@@ -131,10 +135,10 @@ class FoldStrategy(Task):
             out.append(Outcome(bool(close and good), metrics_w, reason))
         return out
 
-    def targets(self, episodes: Episodes) -> list[tuple[np.ndarray | None, str]]:
-        """Per world, the target fold's final positions ((V, 3) m) and why it failed ("" when
-        it did not): this strategy with the oracle on the world's garment laid flat, made in
-        one extra simulator batch and cached under ``episodes.cache_dir``."""
+    def targets(self, episodes: Episodes, worlds: list[int]) -> list[tuple[np.ndarray | None, str]]:
+        """For each of ``worlds``, the target fold's final positions ((V, 3) m) and why it
+        failed ("" when it did not): this strategy with the oracle on the world's garment laid
+        flat, made in one extra simulator batch and cached under ``episodes.cache_dir``."""
         from ugm.sim import GarmentSim
         from ugm.tasks.initial import garment_key, sim_key
         from ugm.tasks.policies import OraclePolicy
@@ -143,17 +147,16 @@ class FoldStrategy(Task):
         spec = json.dumps(
             [repr(self.steps), sim_key(config), episodes.observe_points], sort_keys=True
         )
-        keys = [
-            f"{garment_key(g)}-{hashlib.sha1(spec.encode()).hexdigest()[:10]}"
-            for g in episodes.garments
-        ]
+        chosen = [episodes.garments[w] for w in worlds]
+        digest = hashlib.sha1(spec.encode()).hexdigest()[:10]
+        keys = [f"{garment_key(g)}-{digest}" for g in chosen]
         root = None if episodes.cache_dir is None else Path(episodes.cache_dir) / "fold_targets"
         found: dict[str, tuple[np.ndarray, str]] = {}
         for key in keys:
             state = None if root is None else read_state(root / self.name / f"{key}.npz")
             if state is not None:
                 found[key] = state
-        todo = {k: g for k, g in zip(keys, episodes.garments, strict=True) if k not in found}
+        todo = {k: g for k, g in zip(keys, chosen, strict=True) if k not in found}
         if todo:
             sim = GarmentSim(list(todo.values()), config=config)
             flat = Episodes(

@@ -18,22 +18,14 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from ugm.tasks import configured
 from ugm.tasks._io import write_json
 from ugm.tasks.demos import DemoSet
 from ugm.tasks.initial import InitialOptions, garment_key, make_initial_states
 from ugm.tasks.policies import POLICIES, make_policy
-from ugm.tasks.registry import load_task, task_id
 from ugm.tasks.task import Episodes, Outcome
 
-__all__ = [
-    "demo_path",
-    "episode_seed",
-    "evaluate",
-    "held_out_garments",
-    "read_episodes",
-    "task_sim_config",
-    "wilson_interval",
-]
+__all__ = ["evaluate", "read_episodes", "wilson_interval"]
 
 log = logging.getLogger("ugm.evaluate")
 
@@ -50,22 +42,6 @@ def wilson_interval(successes: int, n: int, *, z: float = 1.96) -> tuple[float, 
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def episode_seed(seed: int, episode: int) -> int:
-    """The seed of episode ``episode`` of an evaluation seeded ``seed``."""
-    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
-
-
-def demo_path(cfg: DictConfig, name: str, shots: int = 1) -> Path:
-    """Where ``ugm-demo`` keeps the demonstrations of task ``name`` by default."""
-    res = cfg.category.resolution
-    return (
-        Path(cfg.paths.data_dir)
-        / "demos"
-        / name
-        / f"{cfg.category.name}-{res}-gap{cfg.category.layer_gap:g}-{shots}shot.npz"
-    )
 
 
 def read_episodes(path: Path) -> dict[int, dict]:
@@ -106,10 +82,8 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
     from ugm.sim import GarmentSim
 
     run_dir = Path(run_dir)
-    name = task_id(cfg.task.name, cfg.get("strategy"))
-    task = load_task(name, **OmegaConf.to_container(cfg.task.get("params") or {}, resolve=True))
+    task, name = configured.configured_task(cfg)
     category = cfg.category.name
-    task.check_category(category)
     init = cfg.init
     if init not in task.init_kinds:
         raise ValueError(f"task {name!r} starts from init {list(task.init_kinds)}, not {init!r}")
@@ -118,16 +92,16 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
     n_episodes, worlds = int(cfg.episodes), int(cfg.worlds)
     if n_episodes < 1 or worlds < 1:
         raise ValueError(f"episodes and worlds must be >= 1, got {n_episodes} and {worlds}")
-    sim_config = task_sim_config(cfg, task)
-    options = InitialOptions(**OmegaConf.to_container(cfg.initial, resolve=True))
-    garments = held_out_garments(cfg)
+    sim_config = configured.task_sim_config(cfg, task)
+    options = configured.initial_options(cfg)
+    garments = configured.garments(cfg, "test")
     settings = _settings(cfg, name, sim_config, options)
 
     run_dir.mkdir(parents=True, exist_ok=True)
     _check_settings(run_dir / SETTINGS_FILE, settings)
     episodes_file = run_dir / EPISODES_FILE
     done = read_episodes(episodes_file)
-    policy = _policy(cfg, task, name, category)
+    policy = _policy(cfg, task, name)
     cache_dir = Path(cfg.paths.data_dir) / "tasks"
     todo_batches = [
         list(range(b, min(b + worlds, n_episodes)))
@@ -149,7 +123,7 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
         episodes = Episodes(
             sim,
             category=category,
-            seeds=[episode_seed(cfg.seed, e) for e in batch],
+            seeds=[configured.episode_seed(cfg.seed, e) for e in batch],
             observe_points=cfg.observe_points,
             cache_dir=cache_dir,
         )
@@ -311,50 +285,23 @@ def _log_wandb(cfg, summary: dict, records: list[dict], run_dir: Path) -> None:
     run.finish()
 
 
-def _policy(cfg, task, name: str, category: str):
+def _policy(cfg, task, name: str):
     demos = None
     if cfg.policy == "ours":
-        path = Path(cfg.demo) if cfg.get("demo") else demo_path(cfg, name)
-        if not path.is_file():
-            raise ValueError(
-                f"policy=ours needs demonstrations: none at {path}; record them with "
-                f"`ugm-demo task={cfg.task.name} category={category}"
-                + (f" strategy={cfg.strategy}`" if cfg.get("strategy") else "`")
-                + " or pass demo=PATH"
-            )
-        demos = DemoSet.load(path)
-        demos.check_for(task, category)
+        if cfg.get("ckpt") is None:
+            raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
+        if cfg.get("demo"):
+            demos = DemoSet.load(cfg.demo)
+        else:
+            path = configured.demo_path(cfg, name)
+            if not path.is_file():
+                log.info("no demonstration at %s: recording one (as ugm-demo does)", path)
+                configured.save_demo_set(configured.record_demo_set(cfg, task, name), path)
+            demos = DemoSet.load(path)
+        demos.check_for(task, cfg.category.name)
     return make_policy(
         cfg.policy, seed=cfg.seed, ckpt=cfg.get("ckpt"), demos=demos, device=cfg.policy_device
     )
-
-
-def task_sim_config(cfg, task):
-    from ugm.sim import SimConfig
-
-    values = OmegaConf.to_container(cfg.sim, resolve=True)
-    if task.needs_rack:
-        rack = OmegaConf.to_container(cfg.task.get("rack") or {}, resolve=True)
-        values["rack"] = {**(values.get("rack") or {}), **rack}
-    return SimConfig.from_dict(values)
-
-
-def held_out_garments(cfg) -> list:
-    from ugm.data import make_garment_set
-
-    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
-    garment_set = make_garment_set(
-        cfg.category.name,
-        counts,
-        root=Path(cfg.paths.data_dir) / "garments",
-        resolution=cfg.category.resolution,
-        layer_gap=cfg.category.layer_gap,
-        progress=False,
-    )
-    garments = garment_set.load("test")
-    if not garments:
-        raise ValueError("the garment set has no test garments: set data.garments.test >= 1")
-    return garments
 
 
 def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:

@@ -99,16 +99,17 @@ def make_initial_states(
     ]
     paths = [None if cache_dir is None else Path(cache_dir) / kind / f"{k}.npz" for k in keys]
     cached = [read_state(p) if p is not None else None for p in paths]
-    made = [""] * episodes.world_count
     if any(c is None for c in cached):
         made = _make(episodes, kind, options)
-        for w, (path, state) in enumerate(zip(paths, cached, strict=True)):
-            if state is None and path is not None:
-                write_npz(path, positions=sim.positions()[w], failure=np.array(made[w]))
-    # restore every cached state (also over freshly made ones: the cache is the reference)
-    sim.set_positions([None if c is None else c[0] for c in cached])
-    for w, c in enumerate(cached):
-        reason = made[w] if c is None else c[1]
+        q = sim.positions()
+        for w, path in enumerate(paths):
+            if cached[w] is None:
+                cached[w] = (q[w], made[w])
+                if path is not None:
+                    write_npz(path, positions=q[w], failure=np.array(made[w]))
+    # every world starts from its stored positions at rest, whether just made or cached
+    sim.set_positions([c[0] for c in cached])
+    for w, (_, reason) in enumerate(cached):
         if reason:
             episodes.fail(w, f"initial state {kind}: {reason}")
 

@@ -2,7 +2,9 @@
 
 - ``oracle``: ground truth through traced vertex ids (an upper bound): for each point, the
   observed point whose traced vertex lies nearest, on the garment laid flat, to the point's
-  ground-truth place, among points whose vertex the camera sees. Score: minus that distance (m).
+  ground-truth place, among points whose vertex the camera sees. Score: minus how much farther
+  than one mesh edge that is (m): every point found to within an edge scores 0, the best there
+  is, as a perfect descriptor would score every visible point alike.
 - ``random``: uniformly random observed points, random scores.
 - ``ours``: a learned descriptor (``ugm.learn.Descriptor``) and a demonstration: each demo
   point's feature is matched to its most similar observed point. Score: cosine similarity.
@@ -40,7 +42,8 @@ class OraclePolicy:
         targets = np.stack([flat_xy(ref, garment) for ref in stage.points.values()])  # (P, 2)
         d = np.linalg.norm(targets[:, None] - flat[None], axis=-1)  # (P, C)
         best = np.argmin(d, axis=1)
-        return candidates[best], -d[np.arange(len(targets)), best].astype(np.float32)
+        error = d[np.arange(len(targets)), best]
+        return candidates[best], -np.maximum(error - garment.edge_length, 0.0).astype(np.float32)
 
 
 class RandomPolicy:

@@ -1,0 +1,221 @@
+"""Each task end to end through the evaluation harness, with the oracle and the random policy,
+on coarse garments with the CPU simulator; the example plugin installed and evaluated through
+``ugm-evaluate``, killed and resumed. Runs are shared between tests (module fixtures)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from test_tasks import compose_cfg
+from ugm.tasks import evaluate
+
+REPO = Path(__file__).resolve().parents[1]
+SUMMARY_KEYS = {
+    "success_rate",
+    "success_ci_low",
+    "success_ci_high",
+    "episodes",
+    "failed_episodes",
+    "success_rule",
+}
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("tasks")
+
+
+def run(root: Path, name: str, *overrides: str) -> tuple[dict, list[dict], Path]:
+    cfg = compose_cfg("evaluate", f"paths.root_dir={root}", *overrides)
+    run_dir = root / "runs" / name
+    summary = evaluate(cfg, run_dir, progress=False)
+    lines = (run_dir / "episodes.jsonl").read_text().splitlines()
+    return summary, [json.loads(line) for line in lines], run_dir
+
+
+def check_valid(summary: dict, records: list[dict], run_dir: Path, episodes: int) -> None:
+    """A complete evaluation: one record per episode, none failed, a consistent summary, the
+    JSON summary and an offline wandb run on disk."""
+    assert sorted(r["episode"] for r in records) == list(range(episodes))
+    for r in records:
+        assert not r["failed"], r["reason"]
+        assert isinstance(r["success"], bool) and r["reason"] and r["metrics"]
+    assert SUMMARY_KEYS <= set(summary) and summary["episodes"] == episodes
+    rate = sum(r["success"] for r in records) / episodes
+    assert summary["success_rate"] == rate
+    assert summary["success_ci_low"] <= rate <= summary["success_ci_high"]
+    on_disk = json.loads((run_dir / "summary.json").read_text())
+    assert on_disk["complete"] and on_disk["success_rate"] == rate
+    assert len(list((run_dir / "wandb").glob("offline-run-*/run-*.wandb"))) == 1
+
+
+UNFOLD = ("task=unfold", "init=RAND", "task.params.max_flings=1", "episodes=2", "worlds=2")
+
+
+@pytest.fixture(scope="module")
+def unfold_runs(root):
+    return {
+        policy: run(root, f"unfold-{policy}", *UNFOLD, f"policy={policy}", "gifs=1", "gif_every=8")
+        for policy in ("oracle", "random")
+    }
+
+
+def test_unfold_runs_with_oracle_and_random(unfold_runs):
+    for summary, records, run_dir in unfold_runs.values():
+        check_valid(summary, records, run_dir, 2)
+        for r in records:
+            assert 0.0 < r["metrics"]["coverage"] < 1.2
+            assert r["info"]["flings"] <= 1
+            if r["info"]["flings"]:
+                assert r["info"]["pairs"][0] in {
+                    "shoulders",
+                    "sleeve_ends",
+                    "bottom_corners",
+                    "sleeve_middles",
+                }
+        assert (run_dir / "rollouts" / "episode_0000.gif").stat().st_size > 10_000
+        assert not (run_dir / "rollouts" / "episode_0001.gif").exists()
+
+
+def test_every_policy_starts_from_the_same_states(unfold_runs):
+    starts = {
+        policy: [r["metrics"]["initial_coverage"] for r in records]
+        for policy, (_, records, _) in unfold_runs.items()
+    }
+    assert starts["oracle"] == starts["random"]
+    seeds = {
+        policy: [r["seed"] for r in records] for policy, (_, records, _) in unfold_runs.items()
+    }
+    assert seeds["oracle"] == seeds["random"]
+
+
+def test_oracle_beats_random_on_unfold_coverage(unfold_runs):
+    oracle, random = (unfold_runs[p][0]["mean_coverage"] for p in ("oracle", "random"))
+    assert oracle > random, (oracle, random)
+
+
+def test_fold_runs_with_oracle_and_random(root):
+    results = {
+        policy: run(
+            root,
+            f"fold-{policy}",
+            "task=fold",
+            "strategy=left-right",
+            "init=FLAT",
+            f"policy={policy}",
+            "episodes=1",
+            "worlds=1",
+            "gifs=0",
+        )
+        for policy in ("oracle", "random")
+    }
+    for summary, records, run_dir in results.values():
+        check_valid(summary, records, run_dir, 1)
+        m = records[0]["metrics"]
+        assert 0.0 <= m["iou"] <= 1.0 and m["keypoint_distance"] >= 0.0
+        assert {"mean_iou", "mean_keypoint_distance"} <= set(summary)
+        assert "IoU" in records[0]["reason"] and "IoU" in summary["success_rule"]
+    oracle = results["oracle"][1][0]["metrics"]
+    # from flat the oracle does exactly what the target fold did
+    assert oracle["iou"] > 0.95
+    assert oracle["max_keypoint_distance"] < 0.1
+    assert results["oracle"][1][0]["success"]
+
+
+def test_hang_runs_with_oracle_and_random(root):
+    rack = ("task.rack.rod_height=0.8", "task.rack.rod_y=0.3", "task.rack.rod_radius=0.04")
+    for policy in ("oracle", "random"):
+        summary, records, run_dir = run(
+            root,
+            f"hang-{policy}",
+            "task=hang",
+            "init=RAND",
+            f"policy={policy}",
+            "episodes=1",
+            "worlds=1",
+            "gifs=0",
+            *rack,
+        )
+        check_valid(summary, records, run_dir, 1)
+        m = records[0]["metrics"]
+        assert m["held"] in (0.0, 1.0) and m["touching_table"] in (0.0, 1.0)
+        assert records[0]["success"] == (m["held"] == 1.0 and m["touching_table"] == 0.0)
+        assert "hang_rate" in summary
+
+
+@pytest.fixture(scope="module")
+def plugin_path(tmp_path_factory) -> Path:
+    """The example plugin, pip-installed into a directory of its own (the environment is not
+    touched); put it on PYTHONPATH to have it."""
+    tmp = tmp_path_factory.mktemp("plugin")
+    source = REPO / "plugins" / "ugm-fold-example"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index",
+         "--no-build-isolation", "--target", str(tmp / "site"), str(source)],
+        check=True, cwd=tmp,
+    )  # fmt: skip
+    for leftover in (source / "build", *source.glob("src/*.egg-info")):
+        assert not leftover.exists(), f"the install left {leftover} in the repository"
+    return tmp / "site"
+
+
+def with_plugin(plugin_path: Path) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(plugin_path), env.get("PYTHONPATH", "")])
+    return env
+
+
+def test_plugin_is_listed_with_its_package(plugin_path):
+    out = subprocess.run(
+        [str(Path(sys.executable).parent / "ugm-tasks")],
+        env=with_plugin(plugin_path), capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    line = next(line for line in out.splitlines() if line.startswith("fold.diagonal"))
+    assert "ugm-fold-example (0.1.0)" in line
+
+
+def test_plugin_strategy_evaluates_and_resumes_after_a_kill(plugin_path, root):
+    """``ugm-evaluate`` with the plugin's strategy, killed once the first episode is recorded,
+    then run again: it records only the missing episode and completes."""
+    run_dir = root / "runs" / "plugin-resume"
+    command = [
+        str(Path(sys.executable).parent / "ugm-evaluate"),
+        *compose_overrides(root),
+        "task=fold", "strategy=diagonal", "policy=random", "init=FLAT", "episodes=2",
+        "worlds=1", "gifs=0", f"hydra.run.dir={run_dir}",
+    ]  # fmt: skip
+    env = with_plugin(plugin_path)
+    episodes = run_dir / "episodes.jsonl"
+    first = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 600
+    while not (episodes.is_file() and episodes.read_text().count("\n") >= 1):
+        assert first.poll() is None, first.stdout.read().decode()
+        assert time.monotonic() < deadline, "the first episode took too long"
+        time.sleep(0.2)
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    assert episodes.read_text().count("\n") == 1, "killed after the first episode"
+    assert not (run_dir / "summary.json").exists()
+    second = subprocess.run(command, env=env, capture_output=True, text=True)
+    assert second.returncode == 0, second.stdout + second.stderr
+    assert "resuming" in second.stdout + second.stderr
+    records = [json.loads(line) for line in episodes.read_text().splitlines()]
+    assert [r["episode"] for r in records] == [0, 1]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["task"] == "fold.diagonal" and summary["episodes"] == 2
+    assert summary["failed_episodes"] == 0, [r["reason"] for r in records]
+    assert "fold.diagonal" in (run_dir / "evaluation.json").read_text()
+
+
+def compose_overrides(root: Path) -> list[str]:
+    from test_tasks import CPU
+
+    return [*CPU, f"paths.root_dir={root}"]
