@@ -52,9 +52,15 @@ CPU = [
 ]
 
 
+def with_cpu(*overrides: str) -> list[str]:
+    """:data:`CPU` with ``overrides`` (``key=value``) added or replacing its entries."""
+    keys = {o.split("=", 1)[0] for o in overrides}
+    return [o for o in CPU if o.split("=", 1)[0] not in keys] + list(overrides)
+
+
 def compose_cfg(name: str, *overrides: str):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(name, overrides=[*CPU, *overrides])
+        return compose(name, overrides=with_cpu(*overrides))
 
 
 def fake_distribution(root: Path, name: str, entry_points: str) -> None:
