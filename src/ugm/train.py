@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 log = logging.getLogger("ugm.train")
 
@@ -23,17 +23,10 @@ CONF_DIR = Path(os.environ.get("UGM_CONF", Path(__file__).resolve().parents[2] /
 
 def run(cfg: DictConfig, run_dir: Path) -> dict:
     """Runs the pipeline stages that exist; returns what each produced."""
-    from ugm.data import make_garment_set
+    from ugm.data import garment_set_from_config
     from ugm.garments.cli import draw_grid
 
-    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
-    garment_set = make_garment_set(
-        cfg.category.name,
-        counts,
-        root=Path(cfg.paths.data_dir) / "garments",
-        resolution=cfg.category.resolution,
-        layer_gap=cfg.category.layer_gap,
-    )
+    garment_set = garment_set_from_config(cfg)
     log.info(
         "garment set: %s (%s)",
         garment_set.directory,

@@ -75,6 +75,21 @@ def make_garment_set(
     return GarmentSet(category, directory, splits)
 
 
+def garment_set_from_config(cfg, *, progress: bool = True) -> GarmentSet:
+    """The garment set a Hydra config describes (``category``, ``data.garments``,
+    ``paths.data_dir``), made or found under ``<data_dir>/garments``."""
+    from omegaconf import OmegaConf
+
+    return make_garment_set(
+        cfg.category.name,
+        OmegaConf.to_container(cfg.data.garments, resolve=True),
+        root=Path(cfg.paths.data_dir) / "garments",
+        resolution=cfg.category.resolution,
+        layer_gap=cfg.category.layer_gap,
+        progress=progress,
+    )
+
+
 def _path(directory: Path, seed: int) -> Path:
     return directory / f"{seed:06d}.npz"
 

@@ -56,17 +56,9 @@ def initial_options(cfg: DictConfig) -> InitialOptions:
 
 def garments(cfg: DictConfig, split: str) -> list:
     """The garments of ``split`` of the category's garment set (made and cached if missing)."""
-    from ugm.data import make_garment_set
+    from ugm.data import garment_set_from_config
 
-    counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
-    garment_set = make_garment_set(
-        cfg.category.name,
-        counts,
-        root=Path(cfg.paths.data_dir) / "garments",
-        resolution=cfg.category.resolution,
-        layer_gap=cfg.category.layer_gap,
-        progress=False,
-    )
+    garment_set = garment_set_from_config(cfg, progress=False)
     out = garment_set.load(split)
     if not out:
         raise ValueError(f"the garment set has no {split} garments: set data.garments.{split}")
