@@ -39,6 +39,10 @@ PROFILE ?= $(if $(shell command -v nvidia-smi 2>/dev/null),paper,cpu)
 train: setup
 	$(BIN)/ugm-train category=$(CATEGORY) $(if $(findstring experiment=,$(ARGS)),,experiment=$(PROFILE)) $(ARGS)
 
+.PHONY: evaluate
+evaluate: setup  ## a policy on a task, e.g. ARGS='task=unfold policy=oracle init=DROP'
+	$(BIN)/ugm-evaluate category=$(CATEGORY) $(ARGS)
+
 garments: setup  ## a picture of 16 garments of CATEGORY
 	$(BIN)/ugm-garments --category $(CATEGORY) -n 16 --out outputs/garments-$(CATEGORY).png
 

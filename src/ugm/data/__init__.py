@@ -1,6 +1,6 @@
 """Training data: the garment set of a category, its self-play shards and training pairs."""
 
-from ugm.data.garment_set import SPLITS, GarmentSet, make_garment_set
+from ugm.data.garment_set import SPLITS, GarmentSet, garment_set_from_config, make_garment_set
 from ugm.data.generate import prepare_data
 from ugm.data.selfplay import SelfPlayConfig, SelfPlaySet, generate_selfplay
 from ugm.data.shards import Shard
@@ -11,6 +11,7 @@ __all__ = [
     "SelfPlayConfig",
     "SelfPlaySet",
     "Shard",
+    "garment_set_from_config",
     "generate_selfplay",
     "make_garment_set",
     "prepare_data",

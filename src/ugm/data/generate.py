@@ -18,7 +18,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from ugm.data.garment_set import GarmentSet, make_garment_set
+from ugm.data.garment_set import GarmentSet, garment_set_from_config
 from ugm.data.selfplay import SelfPlayConfig, SelfPlaySet, generate_selfplay
 
 log = logging.getLogger("ugm.data")
@@ -36,14 +36,7 @@ def prepare_data(cfg: DictConfig, *, progress: bool = True) -> tuple[GarmentSet,
     counts = OmegaConf.to_container(cfg.data.garments, resolve=True)
     if cfg.get("garments") is not None:
         counts["train"] = cfg.garments
-    garment_set = make_garment_set(
-        cfg.category.name,
-        counts,
-        root=Path(cfg.paths.data_dir) / "garments",
-        resolution=cfg.category.resolution,
-        layer_gap=cfg.category.layer_gap,
-        progress=progress,
-    )
+    garment_set = garment_set_from_config(cfg, counts=counts, progress=progress)
     selfplay = OmegaConf.to_container(cfg.data.selfplay, resolve=True)
     if cfg.get("states") is not None:
         selfplay["states"] = cfg.states
