@@ -161,9 +161,29 @@ def test_hang_runs_with_oracle_and_random(root):
         assert "hang_rate" in summary
 
 
-# The `ours` policy (ugm.tasks.OursPolicy: a ugm-train checkpoint matched against a demo) is
-# tested with the learner's own checkpoints: test_ours_policy_follows_the_demo belongs to the
-# learning tests (it needs ugm.learn.Descriptor; no stand-in here).
+def test_ours_policy_follows_the_demo(root, smoke_run):
+    """``policy=ours`` with a checkpoint ugm-train wrote: the demo is recorded on the fly, each
+    stage's points come from matching the demo's features against the observation."""
+    ckpt = smoke_run[3]["ckpt"]
+    summary, records, run_dir = run(
+        root,
+        "fold-ours",
+        "task=fold",
+        "strategy=left-right",
+        "init=FLAT",
+        "policy=ours",
+        f"ckpt={ckpt}",
+        "episodes=1",
+        "worlds=1",
+        "gifs=0",
+        "observe_points=2000",
+        "sim.settle_frames=10",
+    )
+    check_valid(summary, records, run_dir, 1)
+    m = records[0]["metrics"]
+    assert 0.0 <= m["iou"] <= 1.0 and m["keypoint_distance"] >= 0.0
+    evaluation = json.loads((run_dir / "evaluation.json").read_text())
+    assert evaluation["policy"] == "ours" and evaluation["ckpt"] == ckpt
 
 
 @pytest.fixture(scope="module")
