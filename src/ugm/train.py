@@ -22,7 +22,6 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from ugm._atomic import write_json
 from ugm.data.generate import CONF_DIR
 
 log = logging.getLogger("ugm.train")
@@ -90,12 +89,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     from ugm.data.pairs import PairConfig
     from ugm.garments.cli import draw_grid
     from ugm.learn import CorrespondenceLearner
-    from ugm.learn.evaluate import (
-        correspondence_picture,
-        evaluate_correspondence,
-        log_eval_run,
-        metrics_table,
-    )
+    from ugm.learn.evaluate import report_correspondence
 
     if cfg.get("profile"):
         log.info("profile: %s (%s)", cfg.profile, cfg.get("profile_note", ""))
@@ -174,27 +168,25 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     trainer.save_checkpoint(model_path)  # every rank takes part; rank 0 writes
     if not trainer.is_global_zero:
         return out
-    device = "cuda" if torch.cuda.is_available() else "cpu"
-    test = data.load("test")
-    metrics = evaluate_correspondence(
-        learner.model, test, pairs, n_pairs=t.eval_pairs, seed=cfg.seed, device=device
+    config = {
+        "category": cfg.category.name,
+        "ckpt": str(model_path),
+        "phases": phase_names,
+        "ablation": ablation_name(phase_names),
+        "split": "test",
+    }
+    metrics = report_correspondence(
+        learner.model,
+        data.load("test"),
+        pairs,
+        run_dir,
+        n_pairs=t.eval_pairs,
+        seed=cfg.seed,
+        device="cuda" if torch.cuda.is_available() else "cpu",
+        config=config,
+        wandb_mode=cfg.logger.wandb.mode,
     )
-    write_json(run_dir / "metrics.json", metrics)
-    picture = correspondence_picture(
-        learner.model, test, run_dir / "correspondence.png", n_points=pairs.points, device=device
-    )
-    if cfg.logger.wandb.mode != "disabled":
-        config = {
-            "category": cfg.category.name,
-            "ckpt": str(model_path),
-            "phases": phase_names,
-            "ablation": ablation_name(phase_names),
-            "split": "test",
-        }
-        log_eval_run(metrics, directory=run_dir, config=config, mode=cfg.logger.wandb.mode)
-    log.info(
-        "held-out correspondence (%s):\n%s", ablation_name(phase_names), metrics_table(metrics)
-    )
+    picture = run_dir / "correspondence.png"
     return {**out, "ckpt": str(model_path), "metrics": metrics, "picture": str(picture)}
 
 

@@ -18,12 +18,16 @@ class Descriptor:
         model: the trained backbone.
         category: the garment category it was trained on.
         device: torch device to run on.
+        hparams: the checkpoint's hyper-parameters (data, pairs, phases, ablation, ...).
     """
 
-    def __init__(self, model: PointNet2, *, category: str, device: str = "cpu") -> None:
+    def __init__(
+        self, model: PointNet2, *, category: str, device: str = "cpu", hparams: dict | None = None
+    ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.category = category
+        self.hparams = dict(hparams or {})
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, device: str = "cpu") -> Descriptor:
@@ -38,7 +42,7 @@ class Descriptor:
         model = PointNet2(**(hparams.get("model") or {}))
         weights = {k.removeprefix("model."): v for k, v in ckpt["state_dict"].items()}
         model.load_state_dict(weights)
-        return cls(model, category=hparams.get("category", "?"), device=device)
+        return cls(model, category=hparams.get("category", "?"), device=device, hparams=hparams)
 
     @torch.no_grad()
     def features(self, points) -> np.ndarray:

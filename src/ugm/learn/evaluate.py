@@ -169,38 +169,52 @@ def log_eval_run(metrics: dict, *, directory: Path, config: dict, mode: str = "o
     run.finish()
 
 
+def report_correspondence(
+    model: PointNet2,
+    shards: list,
+    pairs: PairConfig,
+    out_dir: Path,
+    *,
+    n_pairs: int,
+    seed: int,
+    device,
+    config: dict,
+    wandb_mode: str = "offline",
+) -> dict[str, float]:
+    """Evaluates ``model`` on ``shards`` and writes what a person reads: ``metrics.json``,
+    ``correspondence.png``, an ``eval_corr`` wandb run (unless ``wandb_mode`` is disabled) and
+    the metrics table in the log. Shared by ``ugm-train`` and ``ugm-eval-corr``."""
+    metrics = evaluate_correspondence(
+        model, shards, pairs, n_pairs=n_pairs, seed=seed, device=device
+    )
+    write_json(out_dir / "metrics.json", metrics)
+    correspondence_picture(
+        model, shards, out_dir / "correspondence.png", n_points=pairs.points, device=device
+    )
+    if wandb_mode != "disabled":
+        log_eval_run(metrics, directory=out_dir, config=config, mode=wandb_mode)
+    log.info(
+        "correspondence on %d held-out %s pairs (%s):\n%s",
+        n_pairs,
+        config.get("split", "test"),
+        config.get("ablation", "full"),
+        metrics_table(metrics),
+    )
+    return metrics
+
+
 def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
     """``ugm-eval-corr``: evaluate ``cfg.ckpt`` on its held-out garments."""
     from ugm.data.selfplay import SelfPlaySet
     from ugm.learn.descriptor import Descriptor
 
-    ckpt = (
-        torch.load(cfg.ckpt, map_location="cpu", weights_only=True)
-        if Path(cfg.ckpt).is_file()
-        else None
-    )
-    if ckpt is None:
-        raise FileNotFoundError(f"ckpt {cfg.ckpt!r} does not exist")
-    hparams = ckpt["hyper_parameters"]
+    descriptor = Descriptor.load(cfg.ckpt, device=cfg.device)  # FileNotFoundError names it
+    hparams = descriptor.hparams
     data_dir = Path(cfg.data or hparams.get("data") or "")
     split_dir = data_dir / cfg.split
     if not split_dir.is_dir():
         raise FileNotFoundError(f"no {cfg.split} shards at {split_dir} (set data=<self-play dir>)")
     data = SelfPlaySet(data_dir, {cfg.split: sorted(split_dir.glob("*.npz"))})
-    shards = data.load(cfg.split)
-    descriptor = Descriptor.load(cfg.ckpt, device=cfg.device)
-    pairs = PairConfig.from_dict(hparams.get("pairs") or {})
-    metrics = evaluate_correspondence(
-        descriptor.model, shards, pairs, n_pairs=cfg.pairs, seed=cfg.seed, device=cfg.device
-    )
-    write_json(out_dir / "metrics.json", metrics)
-    correspondence_picture(
-        descriptor.model,
-        shards,
-        out_dir / "correspondence.png",
-        n_points=pairs.points,
-        device=cfg.device,
-    )
     config = {
         "category": descriptor.category,
         "ckpt": str(cfg.ckpt),
@@ -208,11 +222,17 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
         "ablation": hparams.get("ablation", "full"),
         "split": cfg.split,
     }
-    log_eval_run(metrics, directory=out_dir, config=config, mode=cfg.wandb_mode)
-    log.info(
-        "correspondence on %d held-out %s pairs:\n%s", cfg.pairs, cfg.split, metrics_table(metrics)
+    return report_correspondence(
+        descriptor.model,
+        data.load(cfg.split),
+        PairConfig.from_dict(hparams.get("pairs") or {}),
+        out_dir,
+        n_pairs=cfg.pairs,
+        seed=cfg.seed,
+        device=cfg.device,
+        config=config,
+        wandb_mode=cfg.wandb_mode,
     )
-    return metrics
 
 
 def main() -> None:
