@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -127,3 +129,26 @@ def test_parts_split_the_garments(smoke_run):
         odd.write_bytes(kept)
     with pytest.raises(ValueError, match="part must be"):
         SelfPlayConfig(part=2, parts=2)
+
+
+def test_multirun_launcher_runs_the_parts(smoke_run):
+    """``ugm-generate -m hydra/launcher=joblib``: one job per part fills its own garments."""
+    root, cfg, _, out = smoke_run
+    train = Path(out["data"]) / "train"
+    lost = [train / "000000.npz", train / "000001.npz"]  # one garment of each part
+    before = [Shard.load(path) for path in lost]
+    for path in lost:
+        path.unlink()
+    command = [
+        sys.executable, "-m", "ugm.data.generate", "-m", "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2", "category=tops", "experiment=smoke", f"paths.root_dir={root}",
+        f"paths.data_dir={cfg.paths.data_dir}", "data.selfplay.workers=1",
+        "data.selfplay.parts=2", "data.selfplay.part=0,1",
+    ]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    for path, shard in zip(lost, before, strict=True):
+        again = Shard.load(path)
+        assert again.garment == shard.garment and again.num_states == shard.num_states
+    sweeps = list((Path(root) / "outputs" / "multirun" / "generate" / "tops").glob("*/part*"))
+    assert sorted(p.name for p in sweeps) == ["part0", "part1"]
