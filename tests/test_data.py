@@ -136,6 +136,7 @@ def test_multirun_launcher_runs_the_parts(smoke_run):
     root, cfg, _, out = smoke_run
     train = Path(out["data"]) / "train"
     lost = [train / "000000.npz", train / "000001.npz"]  # one garment of each part
+    kept = [path.read_bytes() for path in lost]
     before = [Shard.load(path) for path in lost]
     for path in lost:
         path.unlink()
@@ -145,10 +146,15 @@ def test_multirun_launcher_runs_the_parts(smoke_run):
         f"paths.data_dir={cfg.paths.data_dir}", "data.selfplay.workers=1",
         "data.selfplay.parts=2", "data.selfplay.part=0,1",
     ]  # fmt: skip
-    done = subprocess.run(command, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    for path, shard in zip(lost, before, strict=True):
-        again = Shard.load(path)
-        assert again.garment == shard.garment and again.num_states == shard.num_states
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-3000:]
+        for path, shard in zip(lost, before, strict=True):
+            again = Shard.load(path)
+            assert again.garment == shard.garment and again.num_states == shard.num_states
+    finally:  # later tests read these shards: a failed run must not take them away
+        for path, data in zip(lost, kept, strict=True):
+            if not path.exists():
+                path.write_bytes(data)
     sweeps = list((Path(root) / "outputs" / "multirun" / "generate" / "tops").glob("*/part*"))
     assert sorted(p.name for p in sweeps) == ["part0", "part1"]

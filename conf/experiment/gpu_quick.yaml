@@ -1,8 +1,9 @@
 # @package _global_
 # One GPU, a few minutes of training: the paper's batch (32 pairs x 10,000 points) on a small
 # data set of tiny tops made with the light (CPU-profile) physics. Its 52 garments x 3 moves take
-# under an hour on 2 CPU cores (ugm-generate experiment=gpu_quick sim.device=cpu), so the data can
-# be made there and a short GPU lease spent on training alone; on a GPU it is made in parallel worlds.
+# under an hour on 2 CPU cores, one garment per process (ugm-generate experiment=gpu_quick
+# sim.device=cpu data.selfplay.worlds=1 data.selfplay.workers=2), so the data can be made there
+# and a short GPU lease spent on training alone; on a GPU it is made in parallel worlds.
 defaults:
   - override /sim: cpu
 profile: gpu_quick
