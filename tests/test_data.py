@@ -67,6 +67,46 @@ def test_positives_are_visible_true_correspondences(smoke_shards):
     assert shard.visible[0][a.vertex_ids[ia]].all() and other.visible[1][c.vertex_ids[ib]].all()
 
 
+def test_negatives_lie_far_from_their_positive(smoke_shards):
+    shards = smoke_shards.load("train")
+    config = PairConfig(points=1024, positives=16, negatives=64, negative_radius=0.05)
+    rng = np.random.default_rng(2)
+    for kind, (sa, sb) in ((DEFORM, (0, 0)), (OBJECT, (0, 1))):
+        a, b = view(shards[sa], 0, 1024, rng), view(shards[sb], 1, 1024, rng)
+        pair = make_pair(a, b, kind, config, rng)
+        positive = b.flat[pair["positive_b"]]  # (P, 3)
+        negative = b.flat[pair["negative_b"]]  # (P, M, 3)
+        gap = np.linalg.norm(negative - positive[:, None], axis=-1)
+        assert gap.min() > config.negative_radius, kind
+        assert not (pair["negative_b"] == pair["positive_b"][:, None]).any()
+    with pytest.raises(ValueError, match="negative_radius"):
+        PairConfig(negative_radius=-0.01)
+
+
+def _pair_keys(loader, epochs: int) -> list[list[bytes]]:
+    """What identifies each pair drawn, per epoch: its clouds' point choice and positives."""
+    return [
+        [
+            b["points_a"][i].numpy().tobytes() + b["positive_a"][i].numpy().tobytes()
+            for b in loader
+            for i in range(len(b["points_a"]))
+        ]
+        for _ in range(epochs)
+    ]
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_training_pairs_differ_across_epochs_and_workers(smoke_shards, workers):
+    config = PairConfig(points=256, positives=4, negatives=4)
+    dataset = PairDataset(smoke_shards.load("train"), config, length=6, kinds=("deform",))
+    loader = torch.utils.data.DataLoader(
+        dataset, batch_size=2, num_workers=workers, persistent_workers=workers > 0
+    )
+    epochs = _pair_keys(loader, 3)
+    drawn = [key for epoch in epochs for key in epoch]
+    assert len(drawn) == 18 and len(set(drawn)) == 18  # no pair twice, in any epoch or worker
+
+
 def test_pair_dataset_and_datamodule(smoke_shards):
     config = PairConfig(points=512, positives=4, negatives=6)
     dataset = PairDataset(

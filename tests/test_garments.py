@@ -160,13 +160,23 @@ def test_template_frame_is_smooth_and_layered(tiny_garments):
 
 
 def test_skeleton_is_ordered_and_covers(tiny_garments):
+    from ugm.garments._src.make import _canonical
+
     for g in tiny_garments:
         assert g.skeleton.dtype == np.int32 and 1 <= len(g.skeleton) <= 50
-        assert np.all((0 <= g.skeleton) & (g.skeleton < len(g.vertices)))
+        assert np.all((-1 <= g.skeleton) & (g.skeleton < len(g.vertices)))
         half = len(g.skeleton) // 2
-        on_front = (g.layer[g.skeleton[:half]] == 1) | g.on_seam[g.skeleton[:half]]
-        on_back = g.layer[g.skeleton[half:]] == 0
-        assert on_front.all() and on_back.all()
+        front, back = g.skeleton[:half], g.skeleton[half:]
+        on_front = (g.layer[front] == 1) | g.on_seam[front]
+        on_back = g.layer[back] == 0
+        assert on_front[front >= 0].all() and on_back[back >= 0].all()
+        # every skeleton point lies near its target place, or is marked missing (-1)
+        targets = _canonical(g.category).skeleton_targets
+        found = g.skeleton >= 0
+        gap = np.linalg.norm(g.template[g.skeleton[found], :2] - targets[found, :2], axis=1)
+        assert gap.max() < 0.15, (g, gap.max())  # before: up to 0.5 on sleeveless tops
+        sleeveless = g.shape.get("sleeve_length", 1.0) == 0
+        assert found.all() != sleeveless, g  # only a sleeveless top lacks places (its sleeves)
     full = [g for g in tiny_garments if g.shape.get("sleeve_length", 1.0) > 0]
     tpl = np.stack([g.template[g.skeleton, :2] for g in full])  # (G, K, 2)
     spread = np.linalg.norm(tpl - tpl.mean(axis=0), axis=-1)

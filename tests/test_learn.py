@@ -84,10 +84,24 @@ def test_phase_terms(batch):
     deform_only = {**batch, "kind": torch.zeros_like(batch["kind"])}
     assert CrossObject().loss(learner, deform_only, features_a, features_b) is None
     # an untrained net makes mistakes everywhere: C2F finds them and gives a finite term
-    c2f = CoarseToFine(alpha=-1.0, beta=0.05)
+    c2f = CoarseToFine(alpha=-1.0, beta=0.05, mistakes=16, random_queries=0)
     term = c2f.loss(learner, batch, features_a, features_b)
     assert term is not None and torch.isfinite(term)
     term.backward()
+    # its queries are the model's own mistakes: each one's best match lies beyond beta from the
+    # true match, and every hard negative is a wrong point (farther than beta), weighted by it
+    with torch.no_grad():
+        flat_a, flat_b = batch["flat_a"][0], batch["flat_b"][0]
+        query, truth, hard, weight, mistakes, candidates = c2f._mine(
+            features_a[0], features_b[0], flat_a, flat_b, 0.005
+        )
+        assert 0 < len(query) <= 16 and 0 < mistakes <= candidates
+        assert ((flat_a[query] - flat_b[truth]).norm(dim=-1) < 0.005).all()  # true matches
+        best = (features_a[0][query] @ features_b[0].T).argmax(-1)
+        assert ((flat_b[best] - flat_b[truth]).norm(dim=-1) > c2f.beta).all()  # mistakes
+        wrong = (flat_b[hard] - flat_b[truth][:, None]).norm(dim=-1)  # (Q, k)
+        assert (wrong > c2f.beta).all()
+        torch.testing.assert_close(weight, wrong / c2f.beta)
     with pytest.raises(ValueError, match="start < stop"):
         CrossDeformation(start=0.5, stop=0.5)
     assert CoarseToFine(start=0.8).active(80, 100) and not CoarseToFine(start=0.8).active(79, 100)

@@ -26,7 +26,8 @@ from ugm.models import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = {"centres": (128, 64, 16, 8), "radii": (0.2, 0.4, 0.8, 1.6), "neighbours": 16}
+SMALL = {"centres": (128, 64, 16, 8), "radii": (0.05, 0.1, 0.2, 0.4), "neighbours": 16}
+SMALL_UNIT = {**SMALL, "radii": (0.2, 0.4, 0.8, 1.6), "frame": "unit"}
 CUDA = torch.cuda.is_available() and triton_available()
 
 
@@ -189,13 +190,46 @@ def test_pointnet2_default_shape_and_autocast():
     assert all(torch.isfinite(p.grad).all() for p in model.parameters())
 
 
-def test_pointnet2_is_invariant_to_translation_and_scale():
+def test_unit_frame_is_invariant_to_translation_and_scale():
     torch.manual_seed(1)
-    model = PointNet2(**SMALL).eval()
+    model = PointNet2(**SMALL_UNIT).eval()
     points = _cloud(1, 400, seed=4)
     moved = points * 1.7 + torch.tensor([0.4, -1.3, 0.25])  # a bigger garment elsewhere
     with torch.no_grad():
         torch.testing.assert_close(model(moved), model(points), rtol=0, atol=1e-4)
+
+
+def test_metric_frame_sees_size_and_position_but_not_placement():
+    torch.manual_seed(1)
+    model = PointNet2(**SMALL).eval()
+    assert model.frame == "metric"
+    points = _cloud(1, 400, seed=4)
+    with torch.no_grad():
+        features = model(points)
+        shifted = model(points + torch.tensor([0.4, -1.3, 0.25]))  # the same cloth elsewhere
+        bigger = model(points * 1.3)  # a bigger garment: metric scale is information
+    torch.testing.assert_close(shifted, features, rtol=0, atol=1e-4)
+    assert (bigger - features).abs().max() > 1e-5  # the unit frame: ~2e-8 (float rounding)
+    xyz, position = model.input_frame(points)
+    torch.testing.assert_close(xyz.mean(dim=1), torch.zeros(1, 3), rtol=0, atol=1e-6)
+    assert position is xyz  # the centred coordinates are the input points' features
+    assert model.set_abstractions[0].mlp[0].in_features == 6  # offsets + position
+
+
+def test_old_unit_frame_checkpoints_load(tmp_path):
+    """A checkpoint from before the metric frame (its hparams name no frame) loads as "unit"."""
+    from ugm.learn import Descriptor
+
+    model = PointNet2(**SMALL_UNIT)
+    hparams = {"model": {k: v for k, v in SMALL_UNIT.items() if k != "frame"}, "category": "tops"}
+    state = {f"model.{k}": v for k, v in model.state_dict().items()}
+    torch.save({"hyper_parameters": hparams, "state_dict": state}, tmp_path / "old.ckpt")
+    loaded = Descriptor.load(tmp_path / "old.ckpt")
+    assert loaded.model.frame == "unit"
+    points = _cloud(1, 300)[0]
+    with torch.no_grad():
+        expected = model.eval()(points[None])[0].numpy()
+    np.testing.assert_allclose(loaded.features(points), expected, atol=1e-5)
 
 
 def test_pointnet2_rejects_bad_input():
@@ -216,6 +250,8 @@ def test_pointnet2_rejects_bad_input():
         PointNet2(radii=(0.1, 0.2, 0.0, 0.8))
     with pytest.raises(ValueError, match="at most the previous level's centres"):
         PointNet2(centres=(128, 64, 16, 8), neighbours=32)
+    with pytest.raises(ValueError, match="frame must be one of"):
+        PointNet2(frame="normalised")
 
 
 def test_model_config_builds_the_network():

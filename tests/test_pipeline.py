@@ -34,17 +34,20 @@ def test_smoke_run_makes_every_output(smoke_run):
     root, cfg, run_dir, out = smoke_run
     assert (run_dir / "garments.png").stat().st_size > 10_000
     assert (run_dir / "correspondence.png").stat().st_size > 10_000
-    files = sorted((root / "data" / "garments").glob("*/*.npz"))
+    assert (run_dir / "learning_curve.png").stat().st_size > 10_000
+    files = sorted((Path(cfg.paths.data_dir) / "garments").glob("*/*.npz"))
     assert len(files) == sum(cfg.data.garments.values()) == 6
-    assert out["garment_set"].endswith("tops-tiny-gap0.008")
+    assert out["garment_set"].endswith("tops-tiny-gap0.008-v2")
     shards = sorted(Path(out["data"]).glob("*/*.npz"))
     assert len(shards) == 6
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics == out["metrics"]
-    for method in ("ours", "untrained", "geometric"):
-        for kind in ("deform", "object"):
+    for method in ("ours", "untrained", "geometric", "nearest"):
+        for kind in ("deform", "object", "object_dense"):
             assert 0 <= metrics[f"{method}/{kind}/acc_5cm"] <= 1
             assert metrics[f"{method}/{kind}/mean_error_cm"] > 0
+            assert metrics[f"{method}/{kind}/median_error_cm"] >= 0
+    assert metrics["ours/object_dense/queries"] > metrics["ours/object/queries"]
     # even a dozen steps beat the untrained network on held-out garments
     assert metrics["ours/all/mean_error_cm"] < metrics["untrained/all/mean_error_cm"]
     assert list((run_dir / "wandb").glob("offline-run-*/run-*.wandb"))

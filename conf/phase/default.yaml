@@ -9,13 +9,16 @@ co:   # cross-object InfoNCE on skeleton points (eq. 2)
   weight: 1.0
   start: 0.0
   stop: 1.0
-c2f:  # coarse-to-fine: online mistakes as distance-weighted negatives (eq. 3)
+c2f:  # coarse-to-fine: the model's own mistakes as queries, distance-weighted negatives (eq. 3)
   weight: 1.0
   start: 0.8
   stop: 1.0
   alpha: 0.5            # cosine score above which a wrong point counts
-  beta: 0.05            # m on the flat garment beyond which a point is wrong
-  hard_negatives: 150
+  beta: 0.05            # m on the flat garment beyond which a match is wrong
+  hard_negatives: 150   # negatives per query: the best-scoring wrong points
+  candidates: 1024      # points per pair matched to find the mistakes
+  mistakes: 128         # mistaken queries kept per pair
+  random_queries: 64    # random queries added per pair
 fa:   # few-shot adaptation on <= 5 demonstrations' functional points
   weight: 1.0
   start: 0.9

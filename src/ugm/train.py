@@ -89,7 +89,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     from ugm.data.pairs import PairConfig
     from ugm.garments.cli import draw_grid
     from ugm.learn import CorrespondenceLearner
-    from ugm.learn.evaluate import report_correspondence
+    from ugm.learn.evaluate import learning_curve_picture, report_correspondence
 
     if cfg.get("profile"):
         log.info("profile: %s (%s)", cfg.profile, cfg.get("profile_note", ""))
@@ -168,6 +168,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     trainer.save_checkpoint(model_path)  # every rank takes part; rank 0 writes
     if not trainer.is_global_zero:
         return out
+    learning_curve_picture(learner.learning_curve, run_dir / "learning_curve.png")
     config = {
         "category": cfg.category.name,
         "ckpt": str(model_path),
@@ -187,7 +188,13 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         wandb_mode=cfg.logger.wandb.mode,
     )
     picture = run_dir / "correspondence.png"
-    return {**out, "ckpt": str(model_path), "metrics": metrics, "picture": str(picture)}
+    return {
+        **out,
+        "ckpt": str(model_path),
+        "metrics": metrics,
+        "picture": str(picture),
+        "learning_curve": str(run_dir / "learning_curve.png"),
+    }
 
 
 def main() -> None:

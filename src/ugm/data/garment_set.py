@@ -1,6 +1,7 @@
 """The garment set of one category, split by seed into train, val and test, cached on disk.
 
-Layout: ``<root>/<category>-<resolution>-gap<layer_gap>/<seed>.npz`` plus ``set.json``. Seeds of
+Layout: ``<root>/<category>-<resolution>-gap<layer_gap>-v<format>/<seed>.npz`` plus
+``set.json`` (``format``: the garment file format, so a new one makes a new set). Seeds of
 the train split come first, then val, then test, so held-out garments stay the same when the
 training set grows. Files are written atomically and existing ones are kept, so an interrupted
 run resumes where it stopped.
@@ -15,7 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ugm._atomic import write_json
-from ugm.garments import Garment, make_garment
+from ugm.garments import FORMAT_VERSION, Garment, make_garment
 
 SPLITS = ("train", "val", "test")
 
@@ -63,7 +64,7 @@ def make_garment_set(
     for split, n in counts.items():
         if not isinstance(n, int) or n < 0:
             raise ValueError(f"garment count for split {split!r} must be an int >= 0, got {n!r}")
-    directory = Path(root) / f"{category}-{resolution}-gap{layer_gap:g}"
+    directory = Path(root) / f"{category}-{resolution}-gap{layer_gap:g}-v{FORMAT_VERSION}"
     directory.mkdir(parents=True, exist_ok=True)
     seeds, start = {}, 0
     for split in SPLITS:

@@ -10,7 +10,9 @@ skeleton points: skeleton vertex i of one garment matches skeleton vertex i of t
 is taken to the current state by vertex identity (of the observed points traced to the vertex,
 the one nearest to it on the flat garment) and kept where it is visible in both views.
 
-Negatives: ``negatives`` points per positive, uniform over the other cloud.
+Negatives: ``negatives`` points per positive, uniform over the points of the other cloud that
+lie farther than ``negative_radius`` from the positive on the flat garment (so a negative is
+never the positive itself, nor a point a few millimetres from it).
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ class PairConfig:
         object_fraction: share of cross-object pairs.
         match_tolerance: how close on the flat garment a point's true match lies, m; must stay
             under the layer gap so a front point never matches the back.
+        negative_radius: negatives lie farther than this from their positive on the flat
+            garment, m.
     """
 
     points: int = 10000
@@ -45,6 +49,7 @@ class PairConfig:
     negatives: int = 150
     object_fraction: float = 0.5
     match_tolerance: float = 0.005
+    negative_radius: float = 0.03
 
     def __post_init__(self) -> None:
         for name in ("points", "positives", "negatives"):
@@ -55,6 +60,8 @@ class PairConfig:
             raise ValueError(f"pairs.object_fraction must be in [0, 1], got {self.object_fraction}")
         if not self.match_tolerance > 0:
             raise ValueError(f"pairs.match_tolerance must be > 0, got {self.match_tolerance}")
+        if not self.negative_radius >= 0:
+            raise ValueError(f"pairs.negative_radius must be >= 0, got {self.negative_radius}")
 
     @classmethod
     def from_dict(cls, values: dict) -> PairConfig:
@@ -68,13 +75,15 @@ class PairConfig:
 
 @dataclass
 class View:
-    """One garment state's cloud, subsampled: (N, 3) observed and flat points, traced ids."""
+    """One garment state's cloud, subsampled: (N, 3) observed and flat points, their template
+    coordinates, traced ids."""
 
     shard: Shard
     state: int
     index: np.ndarray  # (N,) which stored points of the state
     points: np.ndarray  # (N, 3) float32, m
     flat: np.ndarray  # (N, 3) float32, m: the same places on the flat garment
+    template: np.ndarray  # (N, 3) float32: the same places in the category's template frame
     vertex_ids: np.ndarray  # (N,) traced vertices
     visible: np.ndarray  # (V,) bool
 
@@ -90,6 +99,7 @@ def view(shard: Shard, state: int, n_points: int, rng: np.random.Generator) -> V
         index,
         shard.points[state, index],
         shard.flat_points(state, index),
+        shard.interpolate(shard.garment.template, state, index),
         shard.vertex_ids[state, index],
         shard.visible[state],
     )
@@ -108,10 +118,13 @@ def deformation_matches(a: View, b: View, tolerance: float) -> tuple[np.ndarray,
 def traced_points(v: View, vertices: np.ndarray) -> np.ndarray:
     """(K,) index of the observed point at each of ``vertices`` (K,), by vertex identity: of the
     points traced to the vertex, the one nearest to it on the flat garment; -1 where the vertex
-    is hidden or no point traces to it."""
+    is hidden, no point traces to it, or the vertex id is -1 (a skeleton place the garment
+    lacks)."""
     rest = v.shard.garment.vertices
     found = np.full(len(vertices), -1, dtype=np.int64)
     for k, vertex in enumerate(vertices):
+        if vertex < 0:
+            continue
         traced = np.flatnonzero(v.vertex_ids == vertex)
         if len(traced) and v.visible[vertex]:
             found[k] = traced[np.argmin(np.linalg.norm(v.flat[traced] - rest[vertex], axis=1))]
@@ -128,15 +141,32 @@ def object_matches(a: View, b: View) -> tuple[np.ndarray, np.ndarray]:
     return sa[both], sb[both]
 
 
+def far_negatives(
+    flat_b: np.ndarray, positive_b: np.ndarray, count: int, radius: float, rng: np.random.Generator
+) -> np.ndarray:
+    """(P, count) indices into cloud b, for each positive uniform over the points of b farther
+    than ``radius`` (m) from it on the flat garment; ``flat_b`` (N, 3), ``positive_b`` (P,).
+    Where no point is that far (a tiny cloud), uniform over all points but the positive."""
+    distance = np.linalg.norm(flat_b[None] - flat_b[positive_b][:, None], axis=-1)  # (P, N)
+    out = np.empty((len(positive_b), count), dtype=np.int64)
+    for p, row in enumerate(distance):
+        allowed = np.flatnonzero(row > radius)
+        if not len(allowed):
+            allowed = np.flatnonzero(np.arange(len(row)) != positive_b[p])
+        out[p] = allowed[rng.integers(len(allowed), size=count)]
+    return out
+
+
 def make_pair(a: View, b: View, kind: int, config: PairConfig, rng: np.random.Generator) -> dict:
-    """One training pair as arrays: the two clouds, their flat points, ``positives`` index
+    """One training pair as arrays: the two clouds, their flat points and template coordinates,
+    ``positives`` index
     pairs (``positive_valid`` False where the pair has none at all), ``negatives`` per positive.
     """
     if kind == DEFORM:
         ia, ib = deformation_matches(a, b, config.match_tolerance)
     else:
         ia, ib = object_matches(a, b)
-    P, M, N = config.positives, config.negatives, len(b.points)
+    P, M = config.positives, config.negatives
     if len(ia):
         pick = rng.choice(len(ia), size=P, replace=len(ia) < P)
         pos_a, pos_b, valid = ia[pick], ib[pick], np.ones(P, dtype=bool)
@@ -148,10 +178,12 @@ def make_pair(a: View, b: View, kind: int, config: PairConfig, rng: np.random.Ge
         "points_b": b.points,  # (N, 3)
         "flat_a": a.flat,  # (N, 3)
         "flat_b": b.flat,  # (N, 3)
+        "template_a": a.template,  # (N, 3)
+        "template_b": b.template,  # (N, 3)
         "positive_a": pos_a.astype(np.int64),  # (P,)
         "positive_b": pos_b.astype(np.int64),  # (P,)
         "positive_valid": valid,  # (P,)
-        "negative_b": rng.integers(0, N, size=(P, M)),  # (P, M)
+        "negative_b": far_negatives(b.flat, pos_b, M, config.negative_radius, rng),  # (P, M)
         "kind": np.int64(kind),
         "same_garment": np.bool_(a.shard is b.shard),
     }
@@ -167,7 +199,9 @@ class PairDataset(torch.utils.data.Dataset):
         kinds: which pair kinds to draw (``"deform"``, ``"object"``); the mix follows
             ``config.object_fraction`` when both are present.
         seed: with ``fixed=True`` item ``i`` is always the same pair (validation); otherwise
-            each epoch and worker draws anew.
+            every item drawn is a new pair: each draw advances a per-process counter, and the
+            process's torch seed (distinct per DataLoader worker and rank) salts it, so pairs
+            differ across epochs, persistent workers and ranks.
     """
 
     def __init__(
@@ -191,13 +225,17 @@ class PairDataset(torch.utils.data.Dataset):
             raise ValueError("cross-deformation pairs need garments with at least two states")
         self.shards, self.config, self.length = shards, config, length
         self.kinds, self.seed, self.fixed = tuple(kinds), seed, fixed
+        self._draws = 0  # items drawn by this process's copy of the dataset
 
     def __len__(self) -> int:
         return self.length
 
     def __getitem__(self, i: int) -> dict:
-        salt = 0 if self.fixed else torch.initial_seed() % 2**32  # differs per epoch and worker
-        rng = np.random.default_rng([self.seed, i, salt])
+        if self.fixed:
+            rng = np.random.default_rng([self.seed, i])
+        else:
+            self._draws += 1  # never repeats within a process, whatever the epoch
+            rng = np.random.default_rng([self.seed, i, torch.initial_seed() % 2**32, self._draws])
         kind = self._kind(rng)
         if kind == DEFORM:
             candidates = [s for s in self.shards if s.num_states >= 2]

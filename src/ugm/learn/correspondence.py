@@ -2,7 +2,13 @@
 
 For each query point (a pair's positive in cloud a) the predicted match is the most similar
 point of cloud b; its error is the distance from the prediction to the true match, measured on
-the target garment in its flat state.
+the target garment in its flat state. Pair kinds: ``deform`` and ``object`` (the pairs'
+positives: same place of one garment, skeleton points of two) and ``object_dense`` (any point
+of a cross-object pair whose template place is seen in the other cloud: its true match is the
+point of b nearest to it in template coordinates).
+
+Baselines: ``geometric`` (nearest point after centring and scaling both clouds) and ``nearest``
+(nearest point in raw metric coordinates, no centring or scaling).
 """
 
 from __future__ import annotations
@@ -13,7 +19,10 @@ import torch
 from ugm.data.pairs import DEFORM, OBJECT
 from ugm.models import normalize_cloud
 
-KIND_NAMES = {DEFORM: "deform", OBJECT: "object"}
+OBJECT_DENSE = 2  # not a pair kind: dense queries drawn from the cross-object pairs
+KIND_NAMES = {DEFORM: "deform", OBJECT: "object", OBJECT_DENSE: "object_dense"}
+SUMMARY_KINDS = (DEFORM, OBJECT)  # what "all" averages over (each query counted once)
+DENSE_TEMPLATE_TOLERANCE = 0.03  # template units (~1 cm): a dense query's place is seen in b
 
 
 def _gather(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -39,25 +48,86 @@ def geometric_matches(points_a, points_b, query_a) -> torch.Tensor:
     return torch.cdist(_gather(a, query_a), b).argmin(-1)
 
 
-def match_errors(predicted_b, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
-    """Errors (Q,) in metres on the target's flat garment and the pair kind (Q,) of every
-    valid query of the batch; ``predicted_b`` is (B, P)."""
-    truth = _gather(batch["flat_b"], batch["positive_b"])  # (B, P, 3)
+def nearest_matches(points_a, points_b, query_a) -> torch.Tensor:
+    """(B, P) the raw metric baseline: the nearest point of b, coordinates as they are (m)."""
+    return torch.cdist(_gather(points_a, query_a), points_b).argmin(-1)
+
+
+def dense_object_queries(
+    batch: dict, count: int, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Dense cross-object queries through the template frame: ``count`` random points of cloud a
+    per pair, each with its true match in b (the point of b nearest in template coordinates).
+
+    Returns:
+        query_a (B, Q) int64 into a, truth_b (B, Q) int64 into b, valid (B, Q) bool: a
+        cross-object pair, and b has a point within ``DENSE_TEMPLATE_TOLERANCE`` of the place.
+    """
+    B, N = batch["template_a"].shape[:2]
+    query_a = torch.randint(N, (B, count), generator=generator).to(batch["template_a"].device)
+    to_b = torch.cdist(_gather(batch["template_a"], query_a), batch["template_b"])  # (B, Q, N)
+    nearest, truth_b = to_b.min(-1)
+    valid = (nearest < DENSE_TEMPLATE_TOLERANCE) & (batch["kind"] == OBJECT)[:, None]
+    return query_a, truth_b, valid
+
+
+def match_errors(predicted_b, batch: dict, truth_b=None, valid=None, kind=None):
+    """Errors (Q,) in metres on the target's flat garment and the kind (Q,) of every valid
+    query of the batch; ``predicted_b`` is (B, P). By default the queries are the batch's
+    positives; ``truth_b`` and ``valid`` (B, P) give others, all of kind ``kind``."""
+    if truth_b is None:
+        truth_b, valid = batch["positive_b"], batch["positive_valid"]
+        kinds = batch["kind"][:, None].expand_as(valid)
+    else:
+        kinds = torch.full_like(truth_b, kind)
+    truth = _gather(batch["flat_b"], truth_b)  # (B, P, 3)
     guess = _gather(batch["flat_b"], predicted_b)  # (B, P, 3)
-    valid = batch["positive_valid"]
-    kinds = batch["kind"][:, None].expand_as(valid)
     return (guess - truth).norm(dim=-1)[valid], kinds[valid]
 
 
+BASELINES = {"geometric": geometric_matches, "nearest": nearest_matches}
+
+
+def batch_errors(
+    batch: dict,
+    features: dict[str, tuple[torch.Tensor, torch.Tensor]],
+    *,
+    dense_queries: int = 0,
+    generator: torch.Generator | None = None,
+) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    """Errors (Q,) m and kinds (Q,) of every method on one batch of pairs: each network in
+    ``features`` (name -> (features_a, features_b), (B, N, D) each) and each of ``BASELINES``;
+    the queries are the pairs' positives plus, with ``dense_queries`` > 0, that many dense
+    cross-object queries per pair (``dense_object_queries``)."""
+    queries = [(batch["positive_a"], None, None, None)]
+    if dense_queries > 0:
+        query_a, truth_b, valid = dense_object_queries(batch, dense_queries, generator)
+        queries.append((query_a, truth_b, valid, OBJECT_DENSE))
+    matchers = {
+        **{name: lambda q, f=f: feature_matches(f[0], f[1], q) for name, f in features.items()},
+        **{
+            name: lambda q, fn=fn: fn(batch["points_a"], batch["points_b"], q)
+            for name, fn in BASELINES.items()
+        },
+    }
+    out = {}
+    for name, match in matchers.items():
+        parts = [match_errors(match(q), batch, t, v, k) for q, t, v, k in queries]
+        out[name] = (torch.cat([e for e, _ in parts]), torch.cat([k for _, k in parts]))
+    return out
+
+
 def summarize(errors: np.ndarray, kinds: np.ndarray, prefix: str = "") -> dict[str, float]:
-    """Mean error (cm) and the share within 2 cm and 5 cm, per pair kind and over all."""
+    """Mean and median error (cm) and the share within 2 cm and 5 cm, per kind and over all
+    (``deform`` and ``object``)."""
     out = {}
     groups = {name: kinds == kind for kind, name in KIND_NAMES.items()}
-    groups["all"] = np.ones_like(kinds, dtype=bool)
+    groups["all"] = np.isin(kinds, SUMMARY_KINDS)
     for name, keep in groups.items():
         if keep.any():
             e = errors[keep]
             out[f"{prefix}{name}/mean_error_cm"] = float(100 * e.mean())
+            out[f"{prefix}{name}/median_error_cm"] = float(100 * np.median(e))
             out[f"{prefix}{name}/acc_2cm"] = float(np.mean(e < 0.02))
             out[f"{prefix}{name}/acc_5cm"] = float(np.mean(e < 0.05))
             out[f"{prefix}{name}/queries"] = int(keep.sum())

@@ -39,7 +39,8 @@ class Descriptor:
         if "hyper_parameters" not in ckpt or "state_dict" not in ckpt:
             raise ValueError(f"{str(path)!r} is not a ugm-train checkpoint")
         hparams = ckpt["hyper_parameters"]
-        model = PointNet2(**(hparams.get("model") or {}))
+        # checkpoints written before the metric frame name no frame: they were trained in "unit"
+        model = PointNet2(**{"frame": "unit", **(hparams.get("model") or {})})
         weights = {k.removeprefix("model."): v for k, v in ckpt["state_dict"].items()}
         model.load_state_dict(weights)
         return cls(model, category=hparams.get("category", "?"), device=device, hparams=hparams)

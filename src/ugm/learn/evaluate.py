@@ -2,10 +2,12 @@
 
     ugm-eval-corr ckpt=outputs/train/tops/<run>/model.ckpt [pairs=200]
 
-Methods: ``ours`` (the checkpoint), ``untrained`` (the same network, freshly initialised) and
-``geometric`` (nearest neighbour after centring and scaling both clouds). Pair kinds:
-``deform`` (one garment, two states) and ``object`` (skeleton points of two garments). Error:
-distance from the predicted to the true match on the target garment's flat state.
+Methods: ``ours`` (the checkpoint), ``untrained`` (the same network, freshly initialised),
+``geometric`` (nearest neighbour after centring and scaling both clouds) and ``nearest``
+(nearest neighbour in raw metric coordinates). Pair kinds: ``deform`` (one garment, two
+states), ``object`` (skeleton points of two garments) and ``object_dense`` (any point of a
+cross-object pair, its truth through the template frame). Error: distance from the predicted
+to the true match on the target garment's flat state; mean and median.
 """
 
 from __future__ import annotations
@@ -20,16 +22,13 @@ from omegaconf import DictConfig
 
 from ugm._atomic import write_json
 from ugm.data.pairs import PairConfig, PairDataset
-from ugm.learn.correspondence import (
-    feature_matches,
-    geometric_matches,
-    match_errors,
-    summarize,
-)
+from ugm.learn.correspondence import BASELINES, batch_errors, summarize
 from ugm.models import PointNet2
 
 log = logging.getLogger("ugm.learn")
-METHODS = ("ours", "untrained", "geometric")
+METHODS = ("ours", "untrained", *BASELINES)
+KINDS = ("deform", "object", "object_dense", "all")
+DENSE_QUERIES = 64  # dense cross-object queries per pair
 
 
 @torch.no_grad()
@@ -43,12 +42,14 @@ def evaluate_correspondence(
     seed: int = 0,
     device: str | torch.device = "cpu",
 ) -> dict[str, float]:
-    """Mean error (cm) and accuracy within 2 / 5 cm of every method on fixed random pairs.
+    """Mean and median error (cm) and accuracy within 2 / 5 cm of every method on fixed random
+    pairs.
 
     Returns:
-        ``{"<method>/<kind>/mean_error_cm": ..., "<method>/<kind>/acc_2cm": ...,
-        "<method>/<kind>/acc_5cm": ..., "<method>/<kind>/queries": ...}`` for kinds
-        ``deform``, ``object`` (when there are two garments or more) and ``all``.
+        ``{"<method>/<kind>/mean_error_cm": ..., "<method>/<kind>/median_error_cm": ...,
+        "<method>/<kind>/acc_2cm": ..., "<method>/<kind>/acc_5cm": ...,
+        "<method>/<kind>/queries": ...}`` for kinds ``deform``, ``object`` and
+        ``object_dense`` (when there are two garments or more) and ``all``.
     """
     kinds = ("deform", "object") if len(shards) >= 2 else ("deform",)
     dataset = PairDataset(shards, pairs, length=n_pairs, kinds=kinds, seed=seed, fixed=True)
@@ -57,15 +58,14 @@ def evaluate_correspondence(
     untrained = PointNet2(**_model_kwargs(model)).to(device).eval()
     nets = {"ours": model.to(device).eval(), "untrained": untrained}
     found: dict[str, list] = {m: [] for m in METHODS}
+    generator = torch.Generator().manual_seed(seed)
     for batch in loader:
         batch = {k: v.to(device) for k, v in batch.items()}
         clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
-        for name, net in nets.items():
-            features_a, features_b = net(clouds).chunk(2)
-            predicted = feature_matches(features_a, features_b, batch["positive_a"])
-            found[name].append(match_errors(predicted, batch))
-        predicted = geometric_matches(batch["points_a"], batch["points_b"], batch["positive_a"])
-        found["geometric"].append(match_errors(predicted, batch))
+        features = {name: net(clouds).chunk(2) for name, net in nets.items()}
+        errors = batch_errors(batch, features, dense_queries=DENSE_QUERIES, generator=generator)
+        for name, found_errors in errors.items():
+            found[name].append(found_errors)
     metrics = {}
     for name, parts in found.items():
         errors = torch.cat([e for e, _ in parts]).float().cpu().numpy()
@@ -80,21 +80,23 @@ def _model_kwargs(model: PointNet2) -> dict:
         "radii": model.radii,
         "neighbours": model.neighbours,
         "feature_dim": model.feature_dim,
+        "frame": model.frame,
     }
 
 
 def metrics_table(metrics: dict[str, float]) -> str:
     """The metrics as a small Markdown table (method x pair kind)."""
     lines = [
-        "| method | pairs | mean error (cm) | within 2 cm | within 5 cm |",
-        "|---|---|---|---|---|",
+        "| method | pairs | mean error (cm) | median (cm) | within 2 cm | within 5 cm |",
+        "|---|---|---|---|---|---|",
     ]
     for method in METHODS:
-        for kind in ("deform", "object", "all"):
+        for kind in KINDS:
             key = f"{method}/{kind}"
             if f"{key}/mean_error_cm" in metrics:
                 lines.append(
                     f"| {method} | {kind} | {metrics[key + '/mean_error_cm']:.2f} | "
+                    f"{metrics[key + '/median_error_cm']:.2f} | "
                     f"{100 * metrics[key + '/acc_2cm']:.0f}% | {100 * metrics[key + '/acc_5cm']:.0f}% |"
                 )
     return "\n".join(lines)
@@ -144,6 +146,37 @@ def correspondence_picture(
     for ax in axes:
         ax.set_aspect("equal")
         ax.axis("off")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def learning_curve_picture(curve: list[dict], path: str | os.PathLike) -> Path | None:
+    """Held-out (validation) mean error against training step, the network beside the
+    baselines, one panel per pair kind; None (nothing drawn) without validation points."""
+    if not curve:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = [k for k in ("deform", "object") if f"ours/{k}/mean_error_cm" in curve[-1]]
+    fig, axes = plt.subplots(1, len(kinds), figsize=(4.5 * len(kinds), 3.4), squeeze=False)
+    steps = [point["step"] for point in curve]
+    for ax, kind in zip(axes[0], kinds, strict=True):
+        for method, style in (("ours", "-o"), ("geometric", "--"), ("nearest", ":")):
+            key = f"{method}/{kind}/mean_error_cm"
+            ax.plot(steps, [point.get(key, np.nan) for point in curve], style, label=method)
+        ax.set_title(f"{kind} pairs (validation)")
+        ax.set_xlabel("training step")
+        ax.set_ylabel("mean error (cm)")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        ax.legend()
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,7 @@ import lightning as L
 import numpy as np
 import torch
 
-from ugm.learn.correspondence import feature_matches, match_errors, summarize
+from ugm.learn.correspondence import batch_errors, summarize
 from ugm.learn.phases import Phase
 from ugm.models import PointNet2
 
@@ -25,7 +25,9 @@ class CorrespondenceLearner(L.LightningModule):
         phases, ablation: the training phases and the ablation they make.
 
     Everything is kept in the checkpoint's hyper-parameters (plain data), so a checkpoint is
-    self-describing for ``ugm-eval-corr`` and ``Descriptor.load``.
+    self-describing for ``ugm-eval-corr`` and ``Descriptor.load``. Each validation appends the
+    held-out errors of the network and of the baselines to ``learning_curve`` (a list of plain
+    dicts, kept in the checkpoint so a resumed run draws its whole curve).
     """
 
     def __init__(
@@ -45,7 +47,8 @@ class CorrespondenceLearner(L.LightningModule):
         self.save_hyperparameters()
         self.model = PointNet2(**(model or {}))
         self.temperature = temperature
-        self._val: list[tuple[np.ndarray, np.ndarray]] = []
+        self._val: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self.learning_curve: list[dict[str, float]] = []
 
     def phases(self) -> list[Phase]:
         return [c for c in self.trainer.callbacks if isinstance(c, Phase)]
@@ -76,20 +79,32 @@ class CorrespondenceLearner(L.LightningModule):
         return total
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
-        features_a, features_b = self._features(batch)
-        predicted = feature_matches(features_a, features_b, batch["positive_a"])
-        errors, kinds = match_errors(predicted, batch)
-        self._val.append((errors.float().cpu().numpy(), kinds.cpu().numpy()))
+        for name, (errors, kinds) in batch_errors(batch, {"ours": self._features(batch)}).items():
+            self._val.setdefault(name, []).append(
+                (errors.float().cpu().numpy(), kinds.cpu().numpy())
+            )
 
     def on_validation_epoch_end(self) -> None:
         if not self._val:
             return
-        errors = np.concatenate([e for e, _ in self._val])
-        kinds = np.concatenate([k for _, k in self._val])
+        point = {"step": int(self.global_step)}
+        for name, parts in self._val.items():  # "ours" and the baselines
+            errors = np.concatenate([e for e, _ in parts])
+            kinds = np.concatenate([k for _, k in parts])
+            for key, value in summarize(errors, kinds, prefix=f"val/{name}/").items():
+                if not key.endswith("/queries"):
+                    bar = key == "val/ours/all/mean_error_cm"
+                    self.log(key, value, prog_bar=bar, sync_dist=True)
+                    point[key.removeprefix("val/")] = value
         self._val.clear()
-        for key, value in summarize(errors, kinds, prefix="val/").items():
-            if not key.endswith("/queries"):
-                self.log(key, value, prog_bar=key == "val/all/mean_error_cm", sync_dist=True)
+        if not self.trainer.sanity_checking:
+            self.learning_curve.append(point)
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["learning_curve"] = list(self.learning_curve)
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.learning_curve = list(checkpoint.get("learning_curve", []))
 
     def configure_optimizers(self):
         return torch.optim.Adam(

@@ -86,18 +86,31 @@ class CrossObject(_PairPhase):
 
 
 class CoarseToFine(Phase):
-    """C2F (eq. 3): online hard negatives from the model's own mistakes on same-garment pairs.
+    """C2F (eq. 3): the model's own mistakes, mined online on same-garment pairs, as queries
+    with distance-weighted hard negatives.
 
-    For each query with a true match, the wrong points are those of the other cloud scoring
-    above ``alpha`` (cosine) yet lying farther than ``beta`` from the true match on the flat
-    garment; the ``hard_negatives`` best-scoring of them are the negatives, each weighted by its
-    flat distance in units of ``beta`` (so farther mistakes cost more). The offline CD and CO
-    terms go on beside it. Logs the share of queries whose best match is such a mistake.
+    Per same-garment pair, ``candidates`` random points of cloud a that have a true match in b
+    (a point of b within the pairs' ``match_tolerance`` on the flat garment) are matched by the
+    current model; a mistake is a query whose best match lies farther than ``beta`` from the
+    true match on the flat garment. Up to ``mistakes`` of them, plus ``random_queries`` random
+    candidates (so what is right stays right), are the queries. Each query's negatives are the
+    ``hard_negatives`` points of b scoring highest among those above ``alpha`` (cosine) and
+    farther than ``beta`` from the true match, each weighted by that flat distance in units of
+    ``beta`` (farther mistakes cost more, as in the paper's equation). The offline CD and CO
+    terms go on beside it. Logs the share of candidates that are mistakes.
+
+    The authors' code took up to 500 mistakes and 200 random queries a pair and compared a
+    squared distance with 0.05 in their units; here the bound is a distance in metres (5 cm,
+    the accuracy the metrics grade at) and the query counts are smaller so that a batch of 32
+    pairs x 10,000 points fits one GPU.
 
     Args:
         alpha: score above which a wrong point counts, cosine similarity.
-        beta: flat-garment distance beyond which a point is wrong, m.
+        beta: flat-garment distance beyond which a match is wrong, m.
         hard_negatives: negatives kept per query.
+        candidates: points of cloud a matched per pair to find the mistakes.
+        mistakes: mistaken queries kept per pair, the most confident mistakes first.
+        random_queries: random candidate queries added per pair.
     """
 
     name, pair_kind = "c2f", "deform"
@@ -108,41 +121,83 @@ class CoarseToFine(Phase):
         alpha: float = 0.5,
         beta: float = 0.05,
         hard_negatives: int = 150,
+        candidates: int = 1024,
+        mistakes: int = 128,
+        random_queries: int = 64,
         weight: float = 1.0,
         start: float = 0.8,
         stop: float = 1.0,
     ) -> None:
         super().__init__(weight=weight, start=start, stop=stop)
-        if not beta > 0 or hard_negatives < 1:
+        if not beta > 0 or min(hard_negatives, candidates) < 1 or min(mistakes, random_queries) < 0:
             raise ValueError(
-                f"c2f: need beta > 0 and hard_negatives >= 1, got {beta}, {hard_negatives}"
+                f"c2f: need beta > 0, hard_negatives >= 1, candidates >= 1, mistakes >= 0, "
+                f"random_queries >= 0; got {beta}, {hard_negatives}, {candidates}, {mistakes}, "
+                f"{random_queries}"
             )
         self.alpha, self.beta, self.hard_negatives = alpha, beta, hard_negatives
+        self.candidates, self.mistakes, self.random_queries = candidates, mistakes, random_queries
 
     def loss(self, learner, batch, features_a, features_b):
-        rows = batch["same_garment"][:, None] & batch["positive_valid"]  # (B, P)
-        if not rows.any():
+        tolerance = float((learner.hparams.get("pairs") or {}).get("match_tolerance", 0.005))
+        queries, positives, negatives, weights = [], [], [], []
+        found = tried = 0
+        for b in torch.nonzero(batch["same_garment"]).flatten().tolist():
+            mined = self._mine(
+                features_a[b], features_b[b], batch["flat_a"][b], batch["flat_b"][b], tolerance
+            )
+            if mined is None:
+                continue
+            query, truth, hard, weight, n_mistakes, n_candidates = mined
+            found, tried = found + n_mistakes, tried + n_candidates
+            queries.append(features_a[b, query])  # (Q, D)
+            positives.append(features_b[b, truth])  # (Q, D)
+            negatives.append(features_b[b, hard])  # (Q, k, D)
+            weights.append(weight)  # (Q, k)
+        if tried:
+            learner.log("train/c2f_mistake_rate", found / tried)
+        if not queries:
             return None
-        query = gather_points(features_a, batch["positive_a"])  # (B, P, D)
-        scores = torch.einsum("bpd,bnd->bpn", query, features_b)  # (B, P, N)
-        truth = gather_points(batch["flat_b"], batch["positive_b"])  # (B, P, 3)
-        distance = torch.cdist(truth, batch["flat_b"])  # (B, P, N), m
-        wrong = (distance > self.beta) & (scores > self.alpha)
-        best = scores.argmax(-1, keepdim=True)  # (B, P, 1)
-        mistakes = torch.gather(distance, 2, best)[..., 0] > self.beta  # (B, P)
-        learner.log("train/c2f_mistake_rate", mistakes[rows].float().mean())
-        k = min(self.hard_negatives, scores.shape[-1])
-        masked = scores.detach().masked_fill(~wrong, float("-inf"))
-        top, hard = masked.topk(k, dim=-1)  # (B, P, k)
-        weights = torch.gather(distance, 2, hard) / self.beta * torch.isfinite(top)  # (B, P, k)
-        rows = rows & torch.isfinite(top[..., 0])  # queries with at least one mistake
-        if not rows.any():
-            return None
-        positive = gather_points(features_b, batch["positive_b"])[rows]  # (Q, D)
-        negative = gather_points(features_b, hard)[rows]  # (Q, k, D)
         return weighted_info_nce(
-            query[rows], positive, negative, weights[rows], temperature=learner.temperature
+            torch.cat(queries),
+            torch.cat(positives),
+            torch.cat(negatives),
+            torch.cat(weights),
+            temperature=learner.temperature,
         )
+
+    @torch.no_grad()
+    def _mine(self, features_a, features_b, flat_a, flat_b, tolerance):
+        """One pair's queries (Q,), true matches (Q,), hard negatives (Q, k), their weights
+        (Q, k), and how many of how many candidates were mistakes; None if it has none."""
+        N = flat_a.shape[0]
+        device = flat_a.device
+        candidate = torch.randperm(N, device=device)[: self.candidates]  # (C,)
+        to_b = torch.cdist(flat_a[candidate], flat_b)  # (C, N), m on the flat garment
+        nearest, truth = to_b.min(-1)  # (C,)
+        has_match = nearest < tolerance
+        candidate, truth = candidate[has_match], truth[has_match]
+        if not len(candidate):
+            return None
+        scores = features_a[candidate] @ features_b.T  # (C, N) cosine
+        distance = torch.cdist(flat_b[truth], flat_b)  # (C, N): from each true match, m
+        best = scores.argmax(-1)  # (C,)
+        mistaken = distance.gather(1, best[:, None])[:, 0] > self.beta  # (C,)
+        wrong = (distance > self.beta) & (scores > self.alpha)  # (C, N)
+        mistake_rows = torch.nonzero(mistaken).flatten()
+        worst = scores.gather(1, best[:, None])[mistake_rows, 0].argsort(descending=True)
+        keep = mistake_rows[worst[: self.mistakes]]
+        others = torch.randperm(len(candidate), device=device)[: self.random_queries]
+        rows = torch.unique(torch.cat([keep, others]))
+        k = min(self.hard_negatives, N)
+        masked = scores[rows].float().masked_fill(~wrong[rows], float("-inf"))  # (Q, N)
+        top, hard = masked.topk(k, dim=-1)  # (Q, k)
+        usable = torch.isfinite(top[:, 0])  # queries with at least one wrong point
+        if not usable.any():
+            return None
+        rows, top, hard = rows[usable], top[usable], hard[usable]
+        weight = distance[rows].gather(1, hard) / self.beta * torch.isfinite(top)  # (Q, k)
+        return candidate[rows], truth[rows], hard, weight, int(mistaken.sum()), len(candidate)
 
 
 class FewShotAdaptation(Phase):

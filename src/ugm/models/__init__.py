@@ -1,7 +1,12 @@
 """The correspondence network: a PointNet++ backbone mapping raw garment point clouds (m) to
 unit-length per-point features, with its sampling and grouping operators."""
 
-from ugm.models._src.pointnet2 import PointNet2, match_features, normalize_cloud
+from ugm.models._src.pointnet2 import (
+    PointNet2,
+    centre_cloud,
+    match_features,
+    normalize_cloud,
+)
 from ugm.models._src.sampling import (
     ball_query,
     farthest_point_sample,
@@ -13,6 +18,7 @@ from ugm.models._src.sampling import (
 __all__ = [
     "PointNet2",
     "ball_query",
+    "centre_cloud",
     "farthest_point_sample",
     "interpolate_features",
     "match_features",

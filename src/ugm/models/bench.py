@@ -33,7 +33,6 @@ from ugm.models import (
     ball_query,
     farthest_point_sample,
     match_features,
-    normalize_cloud,
     triton_available,
 )
 from ugm.models._src.sampling import _gather
@@ -133,7 +132,7 @@ def bench(
     peak = torch.cuda.max_memory_allocated(dev) if dev.type == "cuda" else None
 
     # first-level sampling and grouping on the training batch
-    xyz, _, _ = normalize_cloud(clouds)
+    xyz, _ = model.input_frame(clouds)
     calls = 10 if dev.type == "cuda" else 2
     fps_seconds = _timed(
         lambda: farthest_point_sample(xyz, model.centres[0]), device=dev, calls=calls

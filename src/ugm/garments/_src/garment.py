@@ -11,7 +11,7 @@ import numpy as np
 
 from ugm._atomic import read_meta, save_npz
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: skeleton entries may be -1 (a place the garment lacks)
 
 
 @dataclass(eq=False)
@@ -35,7 +35,8 @@ class Garment:
         keypoints: named vertex indices (e.g. ``"left_shoulder"``); left and right are the
             garment's own, as worn.
         skeleton: (K,) int32 vertex indices, K <= 50, ordered the same way on every garment of
-            the category (point i falls at the same template place).
+            the category (point i falls at the same template place); -1 where the garment has
+            no cloth at that place (the sleeve points of a sleeveless top).
         edge_length: target edge length of the mesh, metres.
         layer_gap: distance between the two layers in the flat state, metres.
     """

@@ -188,13 +188,20 @@ def _build(category, seed, shape, resolution, layer_gap, canonical: _Canonical) 
 
 def skeleton_of(garment: Garment, targets: np.ndarray) -> np.ndarray:
     """(K,) int32 vertex ids: for each (K, 3) template target (x, y, layer z = +-1), the vertex of
-    that layer (seams count for both) nearest in template x, y."""
+    that layer (seams count for both) nearest in template x, y; -1 where that vertex lies farther
+    than one mean template-space edge from the target, i.e. the garment has no cloth there (a
+    sleeve place on a sleeveless top), so the point is missing rather than moved elsewhere."""
+    a, b = (
+        garment.template[garment.faces[:, [0, 1, 2]]],
+        garment.template[garment.faces[:, [1, 2, 0]]],
+    )
+    tolerance = float(np.linalg.norm((a - b)[..., :2], axis=-1).mean())  # template units
     out = np.empty(len(targets), dtype=np.int32)
     for k, (x, y, z) in enumerate(targets):
         on_layer = (garment.template[:, 2] == z) | garment.on_seam
         ids = np.flatnonzero(on_layer)
         d = np.hypot(garment.template[ids, 0] - x, garment.template[ids, 1] - y)
-        out[k] = ids[np.argmin(d)]
+        out[k] = ids[np.argmin(d)] if d.min() <= tolerance else -1
     return out
 
 

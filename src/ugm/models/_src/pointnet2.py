@@ -7,8 +7,13 @@ Linear(512,512), ReLU, Linear(512,512). Features are kept channels-last, (B, N, 
 shared MLP is a plain ``nn.Linear`` (equal to PointNet++'s 1x1 convolutions) and BatchNorm1d
 over the flattened points.
 
-Inputs are raw metric clouds; :func:`normalize_cloud` maps each one into the unit ball first,
-inside :meth:`PointNet2.forward`, so training and inference always see the same frame.
+Inputs are raw metric clouds. In the default ``frame="metric"`` each cloud is only centred at
+its centroid (:func:`centre_cloud`): radii stay in metres, so a ball covers the same area of
+cloth in every state, and the centred coordinates go into the first level as point features
+beside the neighbour offsets, so the network sees where a point lies (cloth does not stretch:
+its metric size is information, not noise). ``frame="unit"`` is the older frame, kept to read
+old checkpoints: :func:`normalize_cloud` scales each cloud into the unit ball and only offsets
+are seen, which makes the output exactly invariant to translation and scale.
 """
 
 from __future__ import annotations
@@ -30,11 +35,39 @@ from ugm.models._src.sampling import (
 SA_MLPS = ((32, 32, 64), (64, 64, 128), (128, 128, 256), (256, 256, 512))
 FP_MLPS = ((256, 256), (256, 256), (256, 128), (128, 128, 128))  # coarsest level first
 HEAD_WIDTH = 512
-# Radii in the normalised frame (cloud centred, largest radius 1). The reference used
-# 0.1/0.2/0.4/0.8 m on ~1.2 m garments whose largest radius is ~0.7 m: the same ratios to the
-# garment's size are ~0.14/0.29/0.57/1.14 of its largest radius, rounded here.
-DEFAULT_RADII = (0.15, 0.3, 0.6, 1.2)
+# Radii in metres (frame "metric"). The reference used 0.1/0.2/0.4/0.8 m on ~1.2 m garments;
+# ours are 0.4-0.9 m across, so half of that keeps the same share of the garment per ball.
+DEFAULT_RADII = (0.05, 0.1, 0.2, 0.4)
 DEFAULT_CENTRES = (1024, 256, 64, 16)
+FRAMES = ("metric", "unit")
+
+
+def centre_cloud(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Moves each cloud's centroid to the origin, keeping metres (the ``"metric"`` frame).
+
+    Args:
+        points: (N, 3) or (B, N, 3) float points, m. Finite, N >= 1.
+
+    Returns:
+        centred: same shape, float32 (float64 stays float64), m; centre: (1, 3) or (B, 1, 3), m.
+    """
+    points = _check_cloud(points)
+    centre = points.mean(dim=-2, keepdim=True)  # (B, 1, 3)
+    return points - centre, centre
+
+
+def _check_cloud(points: torch.Tensor) -> torch.Tensor:
+    if not isinstance(points, torch.Tensor):
+        raise TypeError(f"points must be a torch.Tensor, got {type(points).__name__}")
+    if points.ndim not in (2, 3) or points.shape[-1] != 3:
+        raise ValueError(f"points must have shape (N, 3) or (B, N, 3), got {tuple(points.shape)}")
+    if points.shape[-2] == 0:
+        raise ValueError("points is an empty cloud (N = 0)")
+    if points.dtype != torch.float64:
+        points = points.float()
+    if not bool(torch.isfinite(points).all()):
+        raise ValueError("points contains NaN or inf coordinates")
+    return points
 
 
 def normalize_cloud(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -52,21 +85,11 @@ def normalize_cloud(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, t
         centre: (1, 3) or (B, 1, 3) centroid, m.
         scale: (1, 1) or (B, 1, 1) largest distance from the centroid, m.
     """
-    if not isinstance(points, torch.Tensor):
-        raise TypeError(f"points must be a torch.Tensor, got {type(points).__name__}")
-    if points.ndim not in (2, 3) or points.shape[-1] != 3:
-        raise ValueError(f"points must have shape (N, 3) or (B, N, 3), got {tuple(points.shape)}")
-    if points.shape[-2] == 0:
-        raise ValueError("points is an empty cloud (N = 0)")
-    if points.dtype != torch.float64:
-        points = points.float()
-    if not bool(torch.isfinite(points).all()):
-        raise ValueError("points contains NaN or inf coordinates")
-    centre = points.mean(dim=-2, keepdim=True)  # (B, 1, 3)
-    scale = (points - centre).norm(dim=-1, keepdim=True).amax(dim=-2, keepdim=True)  # (B, 1, 1)
+    points, centre = centre_cloud(points)
+    scale = points.norm(dim=-1, keepdim=True).amax(dim=-2, keepdim=True)  # (B, 1, 1)
     if bool((scale <= 1e-9).any()):
         raise ValueError("points has a cloud whose points all coincide (no extent to scale)")
-    return (points - centre) / scale, centre, scale
+    return points / scale, centre, scale
 
 
 class _SharedMLP(nn.Sequential):
@@ -123,10 +146,13 @@ class PointNet2(nn.Module):
 
     Args:
         centres: centres per set-abstraction level, four decreasing ints, the last >= 3.
-        radii: ball-query radius per level, in the normalised frame (see :func:`normalize_cloud`;
-            1 = the cloud's largest radius). Defaults suit 0.4-0.9 m garments at ~10,000 points.
+        radii: ball-query radius per level, m in the ``"metric"`` frame (in the ``"unit"``
+            frame, fractions of the cloud's largest radius). Defaults suit 0.4-0.9 m garments
+            at ~10,000 points.
         neighbours: points per ball (an int for every level, or four ints).
         feature_dim: length of each output feature.
+        frame: ``"metric"`` (centred, metres, coordinates as point features) or ``"unit"``
+            (centred and scaled into the unit ball, offsets only; checkpoints before 2026-12-16).
 
     Call it on (B, N, 3) float points in metres with N >= ``centres[0]``; it returns
     (B, N, feature_dim) float32 features of L2 norm 1, so a dot product is a cosine similarity.
@@ -140,8 +166,11 @@ class PointNet2(nn.Module):
         radii: Sequence[float] = DEFAULT_RADII,
         neighbours: int | Sequence[int] = 32,
         feature_dim: int = 512,
+        frame: str = "metric",
     ):
         super().__init__()
+        if frame not in FRAMES:
+            raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
         centres, radii = [int(c) for c in centres], [float(r) for r in radii]
         neighbours = [neighbours] * 4 if isinstance(neighbours, int) else list(neighbours)
         levels = len(SA_MLPS)
@@ -164,9 +193,12 @@ class PointNet2(nn.Module):
         if feature_dim < 1:
             raise ValueError(f"feature_dim must be >= 1, got {feature_dim}")
         self.centres, self.radii, self.neighbours = tuple(centres), tuple(radii), tuple(neighbours)
-        self.feature_dim = feature_dim
+        self.feature_dim, self.frame = feature_dim, frame
 
-        in_channels = [3] + [mlp[-1] + 3 for mlp in SA_MLPS[:-1]]  # xyz (+ features) per level
+        # offsets (+ features) per level; in the metric frame the input points' feature is
+        # their centred position
+        first = 6 if frame == "metric" else 3
+        in_channels = [first] + [mlp[-1] + 3 for mlp in SA_MLPS[:-1]]
         self.set_abstractions = nn.ModuleList(
             _SetAbstraction(c, r, k, (c_in, *mlp))
             for c, r, k, c_in, mlp in zip(
@@ -175,7 +207,7 @@ class PointNet2(nn.Module):
         )
         skip = [mlp[-1] for mlp in SA_MLPS]  # channels at levels 1..4
         fp_in = [skip[3] + skip[2], FP_MLPS[0][-1] + skip[1], FP_MLPS[1][-1] + skip[0]]
-        fp_in.append(FP_MLPS[2][-1])  # finest level: the input points carry no features
+        fp_in.append(FP_MLPS[2][-1] + (3 if frame == "metric" else 0))  # + input positions
         self.feature_propagations = nn.ModuleList(
             _FeaturePropagation((c_in, *mlp)) for c_in, mlp in zip(fp_in, FP_MLPS, strict=True)
         )
@@ -193,6 +225,15 @@ class PointNet2(nn.Module):
         """The fewest points a cloud may have (``centres[0]``)."""
         return self.centres[0]
 
+    def input_frame(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The clouds (B, N, 3) as the first level sees them: (B, N, 3) float32 positions in
+        the network's frame, and the input points' features ((B, N, 3) centred positions, m, in
+        the metric frame; None in the unit frame)."""
+        if self.frame == "metric":
+            xyz, _ = centre_cloud(points.float())  # (B, N, 3) float32, m, centroid at 0
+            return xyz, xyz
+        return normalize_cloud(points.float())[0], None  # (B, N, 3) unit ball, no features
+
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """(B, N, 3) float points, m -> (B, N, feature_dim) float32 unit-length features."""
         if not isinstance(points, torch.Tensor) or points.ndim != 3 or points.shape[-1] != 3:
@@ -203,8 +244,8 @@ class PointNet2(nn.Module):
                 f"points has N={points.shape[1]} points per cloud; PointNet2 needs at least "
                 f"{self.min_points} (centres[0])"
             )
-        xyz, _, _ = normalize_cloud(points.float())  # (B, N, 3) float32, unit ball
-        levels_xyz, levels_features = [xyz], [None]
+        xyz, position = self.input_frame(points)
+        levels_xyz, levels_features = [xyz], [position]
         for sa in self.set_abstractions:
             centres, features = sa(levels_xyz[-1], levels_features[-1])
             levels_xyz.append(centres)  # (B, S_l, 3)
