@@ -31,7 +31,7 @@ def test_unknown_category_is_a_clear_error():
 
 
 def test_smoke_run_makes_every_output(smoke_run):
-    root, cfg, run_dir, out = smoke_run
+    _, cfg, run_dir, out = smoke_run
     assert (run_dir / "garments.png").stat().st_size > 10_000
     assert (run_dir / "correspondence.png").stat().st_size > 10_000
     assert (run_dir / "learning_curve.png").stat().st_size > 10_000
