@@ -58,9 +58,11 @@ def total_loss(learner, batch):
     return sum(t for t in terms if t is not None)
 
 
-def test_one_batch_is_learned(batch):
+@pytest.mark.parametrize("negatives", ["sampled", "all"])
+def test_one_batch_is_learned(batch, negatives):
     torch.manual_seed(0)
-    learner = _Learner([CrossDeformation(), CrossObject()], model=SMALL)
+    phases = [CrossDeformation(negatives=negatives), CrossObject(negatives=negatives)]
+    learner = _Learner(phases, model=SMALL)
     optimiser = torch.optim.Adam(learner.parameters(), lr=1e-3)
     losses = []
     for _ in range(15):
@@ -104,6 +106,8 @@ def test_phase_terms(batch):
         torch.testing.assert_close(weight, wrong / c2f.beta)
     with pytest.raises(ValueError, match="start < stop"):
         CrossDeformation(start=0.5, stop=0.5)
+    with pytest.raises(ValueError, match="negatives must be one of"):
+        CrossObject(negatives="hard")
     assert CoarseToFine(start=0.8).active(80, 100) and not CoarseToFine(start=0.8).active(79, 100)
 
 

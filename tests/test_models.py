@@ -13,7 +13,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from ugm.learn import info_nce, weighted_info_nce
+from ugm.learn import cloud_info_nce, info_nce, weighted_info_nce
 from ugm.models import (
     PointNet2,
     ball_query,
@@ -306,6 +306,26 @@ def test_weighted_info_nce_by_hand():
     assert torch.isfinite(query.grad).all()
     ones = weighted_info_nce(query, positive, negatives, torch.ones(2, 2), temperature=0.5)
     torch.testing.assert_close(ones, info_nce(query, positive, negatives, temperature=0.5))
+
+
+def test_cloud_info_nce_is_info_nce_over_every_kept_point():
+    g = torch.Generator().manual_seed(3)
+    query = torch.nn.functional.normalize(torch.randn(2, 4, 8, generator=g), dim=-1)
+    cloud = torch.nn.functional.normalize(torch.randn(2, 30, 8, generator=g), dim=-1)
+    positive = torch.randint(30, (2, 4), generator=g)
+    excluded = torch.rand(2, 4, 30, generator=g) < 0.3
+    excluded.scatter_(2, positive[..., None], True)  # asked to drop the target: it stays
+    valid = torch.tensor([[True, True, False, True], [True, False, True, True]])
+    loss = cloud_info_nce(query, cloud, positive, excluded, valid, temperature=0.1)
+    expected = []
+    for b, p in valid.nonzero().tolist():
+        others = [n for n in range(30) if n != positive[b, p] and not excluded[b, p, n]]
+        expected.append(
+            info_nce(query[b, p][None], cloud[b, positive[b, p]][None], cloud[b, others][None])
+        )
+    torch.testing.assert_close(loss, torch.stack(expected).mean())
+    with pytest.raises(ValueError, match="no valid query"):
+        cloud_info_nce(query, cloud, positive, excluded, torch.zeros_like(valid))
 
 
 def test_info_nce_is_stable_at_tiny_temperature():

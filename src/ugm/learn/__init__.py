@@ -2,7 +2,7 @@
 
 from ugm.learn.descriptor import Descriptor
 from ugm.learn.learner import CorrespondenceLearner
-from ugm.learn.losses import info_nce, weighted_info_nce
+from ugm.learn.losses import cloud_info_nce, info_nce, weighted_info_nce
 from ugm.learn.phases import CoarseToFine, CrossDeformation, CrossObject, FewShotAdaptation, Phase
 
 __all__ = [
@@ -13,6 +13,7 @@ __all__ = [
     "Descriptor",
     "FewShotAdaptation",
     "Phase",
+    "cloud_info_nce",
     "info_nce",
     "weighted_info_nce",
 ]

@@ -107,6 +107,56 @@ def weighted_info_nce(
     return loss.mean() if reduction == "mean" else loss
 
 
+def cloud_info_nce(
+    query_features: torch.Tensor,
+    cloud_features: torch.Tensor,
+    positive_index: torch.Tensor,
+    excluded: torch.Tensor,
+    valid: torch.Tensor,
+    *,
+    temperature: float = 0.1,
+) -> torch.Tensor:
+    """InfoNCE with every point of the other cloud as a candidate: per query, a softmax over
+    the N points of its pair's cloud b, the true match the target, the points ``excluded``
+    (e.g. those within a few cm of the true match) left out. Equal to :func:`info_nce` with
+    all non-excluded points as the negatives, at the memory of one (P, N) score matrix.
+
+    Args:
+        query_features: (B, P, D) features of the query points.
+        cloud_features: (B, N, D) features of every point of each pair's cloud b.
+        positive_index: (B, P) int64 index of each query's true match in cloud b.
+        excluded: (B, P, N) bool, points that are neither target nor negative (the target
+            itself is never excluded).
+        valid: (B, P) bool, queries that count.
+        temperature: tau > 0.
+
+    Returns:
+        Scalar float32, the mean over valid queries.
+    """
+    if not temperature > 0:
+        raise ValueError(f"temperature must be > 0, got {temperature!r}")
+    B, P, _ = query_features.shape
+    if cloud_features.shape[0] != B or positive_index.shape != (B, P) or valid.shape != (B, P):
+        raise ValueError(
+            f"shapes disagree: query_features {tuple(query_features.shape)} (B, P, D), "
+            f"cloud_features {tuple(cloud_features.shape)} (B, N, D), positive_index "
+            f"{tuple(positive_index.shape)} and valid {tuple(valid.shape)} (B, P)"
+        )
+    if excluded.shape != (B, P, cloud_features.shape[1]):
+        raise ValueError(f"excluded must be (B, P, N), got {tuple(excluded.shape)}")
+    if not bool(valid.any()):
+        raise ValueError("cloud_info_nce: no valid query")
+    with torch.autocast(query_features.device.type, enabled=False):
+        logits = torch.einsum("bpd,bnd->bpn", query_features.float(), cloud_features.float())
+        logits = logits / temperature  # (B, P, N)
+        target = logits.gather(2, positive_index[..., None])[..., 0]  # (B, P)
+        keep = ~excluded
+        keep.scatter_(2, positive_index[..., None], True)  # the target always stays
+        logits = logits.masked_fill(~keep, float("-inf"))
+        loss = torch.logsumexp(logits, dim=2) - target  # (B, P)
+    return loss[valid].mean()
+
+
 def _check_inputs(query, positive, negatives, temperature, reduction) -> None:
     for name, value, ndim in (
         ("query_features", query, 2),

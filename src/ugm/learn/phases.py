@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from ugm.data.pairs import DEFORM, OBJECT, traced_points, view
-from ugm.learn.losses import info_nce, weighted_info_nce
+from ugm.learn.losses import cloud_info_nce, info_nce, weighted_info_nce
 
 
 def gather_points(features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -59,14 +59,43 @@ class Phase(L.Callback):
 
 
 class _PairPhase(Phase):
-    """InfoNCE over the batch's pairs of one kind (CD and CO share it)."""
+    """InfoNCE over the batch's pairs of one kind (CD and CO share it).
+
+    Args:
+        negatives: ``"sampled"``: the pairs' drawn negatives (``pairs.negatives`` per positive,
+            as in the paper); ``"all"``: every point of the other cloud farther than
+            ``pairs.negative_radius`` from the true match on the flat garment (a softmax over
+            the whole cloud: far more signal per forward pass at the same memory).
+    """
 
     kind: int
+    NEGATIVES = ("sampled", "all")
+
+    def __init__(self, *, negatives: str = "sampled", **schedule) -> None:
+        super().__init__(**schedule)
+        if negatives not in self.NEGATIVES:
+            raise ValueError(
+                f"{self.name}: negatives must be one of {self.NEGATIVES}, got {negatives!r}"
+            )
+        self.negatives = negatives
 
     def loss(self, learner, batch, features_a, features_b):
         rows = (batch["kind"] == self.kind)[:, None] & batch["positive_valid"]  # (B, P)
         if not rows.any():
             return None
+        if self.negatives == "all":
+            pairs = rows.any(dim=1)  # (B,)
+            radius = float((learner.hparams.get("pairs") or {}).get("negative_radius", 0.03))
+            truth = gather_points(batch["flat_b"], batch["positive_b"])[pairs]  # (b, P, 3)
+            near = torch.cdist(truth, batch["flat_b"][pairs]) <= radius  # (b, P, N)
+            return cloud_info_nce(
+                gather_points(features_a, batch["positive_a"])[pairs],  # (b, P, D)
+                features_b[pairs],  # (b, N, D)
+                batch["positive_b"][pairs],
+                near,
+                rows[pairs],
+                temperature=learner.temperature,
+            )
         query = gather_points(features_a, batch["positive_a"])[rows]  # (Q, D)
         positive = gather_points(features_b, batch["positive_b"])[rows]  # (Q, D)
         negative = gather_points(features_b, batch["negative_b"])[rows]  # (Q, M, D)
