@@ -39,6 +39,16 @@ PROFILE ?= $(if $(shell command -v nvidia-smi 2>/dev/null),paper,cpu)
 train: setup
 	$(BIN)/ugm-train category=$(CATEGORY) $(if $(findstring experiment=,$(ARGS)),,experiment=$(PROFILE)) $(ARGS)
 
+# The ablation table (Table 4's correspondence side): the full method and w/o CD, CO, C2F, one
+# training each on the same data (Hydra multirun), then the tables with the paper's ordering
+# checked (w/o CD worst). UGM_ROOT moves outputs/ as for train.
+.PHONY: ablations
+ABLATIONS_DIR ?= $(or $(UGM_ROOT),.)/outputs/ablations/$(CATEGORY)
+ablations: setup  ## full vs w/o CD / CO / C2F for CATEGORY, then $(ABLATIONS_DIR)/tables.md
+	$(BIN)/ugm-train -m category=$(CATEGORY) $(if $(findstring experiment=,$(ARGS)),,experiment=$(PROFILE)) ablation=full,wo_cd,wo_co,wo_c2f hydra.sweep.dir=$(ABLATIONS_DIR) $(ARGS)
+	$(BIN)/ugm-report --runs $(ABLATIONS_DIR) --out $(ABLATIONS_DIR)/tables.md
+	@cat $(ABLATIONS_DIR)/tables.md
+
 .PHONY: evaluate
 evaluate: setup  ## a policy on a task, e.g. ARGS='task=unfold policy=oracle init=DROP'
 	$(BIN)/ugm-evaluate category=$(CATEGORY) $(ARGS)

@@ -12,6 +12,7 @@ defaults:
   - sim: default
   - model: pointnet2
   - phase: default
+  - ablation: full    # or wo_cd, wo_co, wo_c2f (one phase left out)
   - trainer: default
   - logger: offline
   - task: none

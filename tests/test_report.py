@@ -112,12 +112,11 @@ for name, spec in runs.items():
 """
 
 
-@pytest.fixture(scope="module")
-def runs_dir(tmp_path_factory):
-    """Real offline runs, written by wandb itself in one subprocess (one wandb service)."""
-    root = tmp_path_factory.mktemp("runs")
+def _make_runs(root, specs: dict):
+    """Real offline runs of ``specs``, written by wandb itself in one subprocess (one wandb
+    service) under ``root/outputs``; returns that directory."""
     spec = root / "spec.json"
-    spec.write_text(json.dumps(RUNS))
+    spec.write_text(json.dumps(specs))
     env = {**os.environ, "WANDB_SILENT": "true", "WANDB_MODE": "offline"}
     for var in ("WANDB_CONFIG_DIR", "WANDB_CACHE_DIR", "WANDB_DATA_DIR"):
         env[var] = str(root / "wandb-home")
@@ -125,6 +124,11 @@ def runs_dir(tmp_path_factory):
     out.mkdir(parents=True)
     subprocess.run([sys.executable, "-c", MAKE_RUNS, spec, out], env=env, check=True)
     return root / "outputs"
+
+
+@pytest.fixture(scope="module")
+def runs_dir(tmp_path_factory):
+    return _make_runs(tmp_path_factory.mktemp("runs"), RUNS)
 
 
 @pytest.fixture(scope="module")
@@ -167,6 +171,21 @@ def _table(markdown, *, label_columns=1):
     ]
     header, body = rows[0], rows[2:]
     return header, {" ".join(r[:label_columns]): r[label_columns:] for r in body}
+
+
+def test_ablation_ordering_names_the_worst_variant(tmp_path):
+    def corr(ablation, error):
+        run = _corr("tops", ablation, ("ours", "geometric"))
+        run["summary"]["ours/all/mean_error_cm"] = error
+        return run
+
+    specs = {"a": corr("full", 3.0), "b": corr("w/o CD", 9.0), "c": corr("w/o C2F", 4.0)}
+    specs["d"] = corr("w/o CO", 12.0)
+    runs = [read_run(p) for p in find_runs(_make_runs(tmp_path, specs))]
+    header, rows = _table(build_tables([r for r in runs if r.name != "d"])["ablation_ordering"])
+    assert header == ["Category", "ours variants (mean error, cm)", "worst", "w/o CD worst"]
+    assert rows["tops"] == ["full 3.00, w/o C2F 4.00, w/o CD 9.00", "w/o CD", "yes"]
+    assert _table(build_tables(runs)["ablation_ordering"])[1]["tops"][1:] == ["w/o CO", "no"]
 
 
 def test_tables_hold_the_logged_numbers(runs):

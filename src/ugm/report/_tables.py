@@ -25,9 +25,14 @@ TASK_ORDER = ("unfold", "fold", "hang")
 TASK_INITS = {"unfold": ("RAND", "DROP"), "fold": ("FLAT", "FLING"), "hang": ("RAND", "FLING")}
 INIT_ORDER = ("RAND", "DROP", "FLAT", "FLING")
 ABLATION_ORDER = ("w/o CO", "w/o CD", "w/o C2F", "w/o FA", "full")  # the paper's Table 4 order
-CORR_METHODS = ("ours", "untrained", "geometric")
-PAIR_KINDS = ("deform", "object")
-CORR_METRICS = {"mean_error_cm": "error (cm)", "acc_2cm": "acc@2cm", "acc_5cm": "acc@5cm"}
+CORR_METHODS = ("ours", "untrained", "geometric", "nearest")
+PAIR_KINDS = ("deform", "object", "object_dense")
+CORR_METRICS = {
+    "mean_error_cm": "error (cm)",
+    "median_error_cm": "median (cm)",
+    "acc_2cm": "acc@2cm",
+    "acc_5cm": "acc@5cm",
+}
 CORR_KEY = re.compile(r"^([^/]+)/([^/]+)/(" + "|".join(CORR_METRICS) + r")$")
 TASK_CONFIG_KEYS = ("task", "category", "policy", "init", "ablation")
 
@@ -118,6 +123,9 @@ def build_tables(runs: list[Run]) -> dict[str, str]:
         )
     if corr_results:
         tables["correspondence"] = _correspondence_table(corr_results)
+        ordering = _ablation_ordering(corr_results)
+        if ordering:
+            tables["ablation_ordering"] = ordering
     tables["runs"] = _runs_section(runs, task_results, corr_results, skipped)
     return tables
 
@@ -242,6 +250,8 @@ def _correspondence_table(results: list[_CorrResult]) -> str:
             ablation = result.ablation if method == "ours" else None
             row_runs[(result.category, method, ablation)].append(result)
     kinds = _ordered({k for r in results for _, k, _ in r.metrics}, PAIR_KINDS)
+    logged = {m for r in results for _, _, m in r.metrics}
+    metrics = [m for m in CORR_METRICS if m in logged]  # median only from runs that log it
     notes = _Notes()
     body = []
     for category, method, ablation in sorted(row_runs, key=_corr_row_sort_key):
@@ -249,10 +259,10 @@ def _correspondence_table(results: list[_CorrResult]) -> str:
         label = method if ablation in (None, "full") else f"{method} {ablation}"
         row = [category, notes.cell(label, f"{category} {label}", [r.run for r in found])]
         for kind in kinds:
-            for metric in CORR_METRICS:
+            for metric in metrics:
                 row.append(_corr_value(metric, found[0].metrics.get((method, kind, metric))))
         body.append(row)
-    header = ["Category", "Method", *(f"{k} {m}" for k in kinds for m in CORR_METRICS.values())]
+    header = ["Category", "Method", *(f"{k} {CORR_METRICS[m]}" for k in kinds for m in metrics)]
     return _section(
         "Correspondence quality",
         "Mean distance from each query's predicted match to its true match, and the share of "
@@ -263,6 +273,36 @@ def _correspondence_table(results: list[_CorrResult]) -> str:
         notes,
         f"{_count(results)} `ugm-eval-corr` runs (job_type eval_corr)",
         labels=2,
+    )
+
+
+def _ablation_ordering(results: list[_CorrResult]) -> str | None:
+    """Per category with correspondence ablation runs: which variant of 'ours' has the largest
+    mean error over all queries, and whether the paper's ordering (w/o CD worst) holds."""
+    rows = []
+    for category in _ordered({r.category for r in results}, CATEGORIES):
+        errors = {}
+        for r in sorted((r for r in results if r.category == category), key=_newest_first):
+            value = r.metrics.get(("ours", "all", "mean_error_cm"))
+            if value is not None:
+                errors.setdefault(r.ablation, value)  # the newest run of each variant
+        if len(errors) < 2 or not set(errors) - {"full"}:
+            continue
+        worst = max(errors, key=errors.get)
+        listed = ", ".join(f"{a} {errors[a]:.2f}" for a in sorted(errors, key=errors.get))
+        holds = "yes" if worst == "w/o CD" else ("not run" if "w/o CD" not in errors else "no")
+        rows.append([category, listed, worst, holds])
+    if not rows:
+        return None
+    return _section(
+        "Ablation ordering (correspondence)",
+        "Mean error (cm) of each variant of 'ours' over all held-out queries, best first; the "
+        "paper's Table 4 finds w/o CD the worst.",
+        ["Category", "ours variants (mean error, cm)", "worst", "w/o CD worst"],
+        rows,
+        _Notes(),
+        f"{_count(results)} `ugm-eval-corr` runs (job_type eval_corr)",
+        labels=4,
     )
 
 
