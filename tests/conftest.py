@@ -7,14 +7,13 @@ import os
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 
-from ugm.train import CONF_DIR, run
+from ugm import conf
+from ugm.train import run
 
 
 def compose_train(*overrides: str):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("train", overrides=list(overrides))
+    return conf.compose("train", overrides)
 
 
 @pytest.fixture(scope="session")

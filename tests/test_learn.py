@@ -169,14 +169,11 @@ def test_ddp_on_two_cpu_processes(smoke_run):
 
 
 def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
-    from hydra import compose, initialize_config_dir
-
+    from ugm import conf
     from ugm.learn.evaluate import run_eval
-    from ugm.train import CONF_DIR
 
     _, _, _, out = smoke_run
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval_corr", overrides=[f"ckpt={out['ckpt']}", "pairs=6"])
+    cfg = conf.compose("eval_corr", [f"ckpt={out['ckpt']}", "pairs=6"])
     metrics = run_eval(cfg, tmp_path)
     assert metrics["ours/deform/queries"] > 0 and "geometric/object/mean_error_cm" in metrics
     assert (tmp_path / "metrics.json").is_file() and (tmp_path / "correspondence.png").is_file()
@@ -185,7 +182,6 @@ def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
     (run,) = [read_run(p) for p in find_runs(tmp_path)]
     assert run.job_type == "eval_corr" and run.config["ablation"] == "full"
     assert run.summary["ours/all/mean_error_cm"] == pytest.approx(metrics["ours/all/mean_error_cm"])
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval_corr", overrides=[f"ckpt={tmp_path / 'none.ckpt'}"])
+    cfg = conf.compose("eval_corr", [f"ckpt={tmp_path / 'none.ckpt'}"])
     with pytest.raises(FileNotFoundError, match=r"none\.ckpt"):
         run_eval(cfg, tmp_path)

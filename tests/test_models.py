@@ -13,6 +13,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from ugm.conf import CONF_DIR
 from ugm.learn import info_nce, weighted_info_nce
 from ugm.models import (
     PointNet2,
@@ -219,7 +220,7 @@ def test_pointnet2_rejects_bad_input():
 
 
 def test_model_config_builds_the_network():
-    cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "conf/model/pointnet2.yaml"))
+    cfg = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "model" / "pointnet2.yaml"))
     model = PointNet2(**cfg)  # every key is a PointNet2 argument (the learner passes them all)
     assert model.centres == (1024, 256, 64, 16) and model.feature_dim == 512
 

@@ -4,18 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from ugm import conf
 from ugm.garments import make_garment
 from ugm.sim import GarmentSim, RackConfig, SimConfig, metrics
-from ugm.train import CONF_DIR
 
 
 def cpu_config(**changes) -> SimConfig:
-    """The repo's ``conf/sim/cpu.yaml``, with a small camera image."""
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=["sim=cpu"])
+    """ugm's ``conf/sim/cpu.yaml``, with a small camera image."""
+    cfg = conf.compose("train", ["sim=cpu"])
     values = OmegaConf.to_container(cfg.sim, resolve=True)
     values["camera"]["resolution"] = 96
     for key, value in changes.items():

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
 
 import ugm.tasks.cli  # noqa: F401  (registers the run-directory resolver)
+from ugm import conf
 from ugm.garments import make_garment
 from ugm.sim import GarmentSim, metrics
 from ugm.tasks import (
@@ -26,7 +26,6 @@ from ugm.tasks import (
 )
 from ugm.tasks.cli import record, tasks_main
 from ugm.tasks.harness import read_episodes
-from ugm.train import CONF_DIR
 
 BUILT_IN = {
     "unfold",
@@ -59,8 +58,7 @@ def with_cpu(*overrides: str) -> list[str]:
 
 
 def compose_cfg(name: str, *overrides: str):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(name, overrides=with_cpu(*overrides))
+    return conf.compose(name, with_cpu(*overrides))
 
 
 def fake_distribution(root: Path, name: str, entry_points: str) -> None:

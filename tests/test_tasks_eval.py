@@ -217,13 +217,14 @@ def test_plugin_is_listed_with_its_package(plugin_path):
 
 
 def test_plugin_strategy_evaluates_and_resumes_after_a_kill(plugin_path, root):
-    """``ugm-evaluate`` with the plugin's strategy, killed once the first episode is recorded,
-    then run again: it records only the missing episode and completes."""
+    """``ugm-evaluate`` with the plugin's strategy through the plugin's own task config
+    (``task=diagonal``, found through the entry-point group ``ugm.conf``), killed once the first
+    episode is recorded, then run again: it records only the missing episode and completes."""
     run_dir = root / "runs" / "plugin-resume"
     command = [
         str(Path(sys.executable).parent / "ugm-evaluate"),
         *compose_overrides(root),
-        "task=fold", "strategy=diagonal", "policy=random", "init=FLAT", "episodes=2",
+        "task=diagonal", "policy=random", "init=FLAT", "episodes=2",
         "worlds=1", "gifs=0", "sim.settle_frames=10", f"hydra.run.dir={run_dir}",
     ]  # fmt: skip
     env = with_plugin(plugin_path)
@@ -247,6 +248,10 @@ def test_plugin_strategy_evaluates_and_resumes_after_a_kill(plugin_path, root):
     assert summary["task"] == "fold.diagonal" and summary["episodes"] == 2
     assert summary["failed_episodes"] == 0, [r["reason"] for r in records]
     assert "fold.diagonal" in (run_dir / "evaluation.json").read_text()
+    assert json.loads((run_dir / "evaluation.json").read_text())["task_params"]["params"] == {
+        "keypoint_bar": 0.08,
+        "iou_bar": 0.7,
+    }
 
 
 def compose_overrides(root: Path) -> list[str]:

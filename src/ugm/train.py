@@ -1,4 +1,4 @@
-"""``ugm-train``: the pipeline for one category, driven by the Hydra config in ``conf/``.
+"""``ugm-train``: the pipeline for one category, driven by the Hydra config in ``ugm/conf/``.
 
     ugm-train category=tops experiment=paper        # on a GPU: the paper's scale
     ugm-train category=tops experiment=cpu          # 2 CPU cores, <= 20 minutes
@@ -21,8 +21,6 @@ from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
-
-from ugm.data.generate import CONF_DIR
 
 log = logging.getLogger("ugm.train")
 PHASE_TITLES = {"cd": "CD", "co": "CO", "c2f": "C2F", "fa": "FA"}
@@ -191,10 +189,9 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
 
 
 def main() -> None:
-    if not (CONF_DIR / "train.yaml").is_file():
-        raise SystemExit(f"ugm-train: no config at {CONF_DIR}/train.yaml (set UGM_CONF)")
+    from ugm import conf
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
+    @conf.main("train")
     def _main(cfg: DictConfig) -> None:
         run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
         log.info("ugm-train %s, run directory %s", cfg.category.name, run_dir)

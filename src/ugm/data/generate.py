@@ -13,7 +13,6 @@ many machines). Everything is cached by its config and resumes after an interrup
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -22,8 +21,6 @@ from ugm.data.garment_set import GarmentSet, garment_set_from_config
 from ugm.data.selfplay import SelfPlayConfig, SelfPlaySet, generate_selfplay
 
 log = logging.getLogger("ugm.data")
-
-CONF_DIR = Path(os.environ.get("UGM_CONF", Path(__file__).resolve().parents[3] / "conf"))
 
 
 def prepare_data(cfg: DictConfig, *, progress: bool = True) -> tuple[GarmentSet, SelfPlaySet]:
@@ -59,12 +56,9 @@ def prepare_data(cfg: DictConfig, *, progress: bool = True) -> tuple[GarmentSet,
 
 
 def main() -> None:
-    import hydra
+    from ugm import conf
 
-    if not (CONF_DIR / "generate.yaml").is_file():
-        raise SystemExit(f"ugm-generate: no config at {CONF_DIR}/generate.yaml (set UGM_CONF)")
-
-    @hydra.main(config_path=str(CONF_DIR), config_name="generate", version_base="1.3")
+    @conf.main("generate")
     def _main(cfg: DictConfig) -> None:
         prepare_data(cfg)
 

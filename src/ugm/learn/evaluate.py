@@ -238,9 +238,9 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
 def main() -> None:
     import hydra
 
-    from ugm.data.generate import CONF_DIR
+    from ugm import conf
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="eval_corr", version_base="1.3")
+    @conf.main("eval_corr")
     def _main(cfg: DictConfig) -> None:
         out_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
         run_eval(cfg, out_dir)

@@ -21,14 +21,12 @@ ACTIONS = ("pick_place", "fling", "drop", "hang", "random_deform")
 
 
 def _sim_config(profile: str, *, rack: bool, device: str, rod_radius: float | None = None):
-    from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
+    from ugm import conf
     from ugm.sim import SimConfig
-    from ugm.train import CONF_DIR
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=[f"sim={profile}"])
+    cfg = conf.compose("train", [f"sim={profile}"])
     values = OmegaConf.to_container(cfg.sim, resolve=True)
     values["device"] = device
     if rack:

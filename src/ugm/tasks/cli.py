@@ -63,17 +63,13 @@ def tasks_main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _conf_dir() -> Path:
-    from ugm.train import CONF_DIR
-
-    return CONF_DIR
-
-
 def evaluate_main() -> None:
-    """``ugm-evaluate`` (Hydra: ``conf/evaluate.yaml``)."""
+    """``ugm-evaluate`` (Hydra: ``ugm/conf/evaluate.yaml``)."""
     import hydra
 
-    @hydra.main(config_path=str(_conf_dir()), config_name="evaluate", version_base="1.3")
+    from ugm import conf
+
+    @conf.main("evaluate")
     def _main(cfg: DictConfig) -> None:
         from ugm.tasks.harness import evaluate
 
@@ -88,10 +84,10 @@ def evaluate_main() -> None:
 
 
 def demo_main() -> None:
-    """``ugm-demo`` (Hydra: ``conf/demo.yaml``)."""
-    import hydra
+    """``ugm-demo`` (Hydra: ``ugm/conf/demo.yaml``)."""
+    from ugm import conf
 
-    @hydra.main(config_path=str(_conf_dir()), config_name="demo", version_base="1.3")
+    @conf.main("demo")
     def _main(cfg: DictConfig) -> None:
         try:
             path = record(cfg)
@@ -104,7 +100,7 @@ def demo_main() -> None:
 
 
 def record(cfg: DictConfig) -> Path:
-    """Records the demonstration set ``cfg`` (``conf/demo.yaml``) describes; returns its path.
+    """Records the demonstration set ``cfg`` (``ugm/conf/demo.yaml``) describes; returns its path.
 
     Demo ``i`` is on training garment ``i``: the first from initial state ``init``, the others
     from the task's own initial-state kinds in turn."""
