@@ -32,9 +32,20 @@ def save_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> Path:
     return write_atomic(path, lambda f: np.savez_compressed(f, **arrays))
 
 
+def plain_json(value):
+    """``json.dump``'s ``default``: numpy numbers and arrays as Python numbers and lists."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
 def write_json(path: str | os.PathLike, obj) -> Path:
-    """Writes ``obj`` as indented JSON at ``path``, atomically."""
-    return write_atomic(path, lambda f: json.dump(obj, f, indent=1), binary=False)
+    """Writes ``obj`` as indented JSON at ``path`` (numpy values as plain ones), atomically."""
+    return write_atomic(
+        path, lambda f: json.dump(obj, f, indent=1, default=plain_json), binary=False
+    )
 
 
 def read_meta(data, keys, *, kind: str, source: str, version: int) -> dict:

@@ -7,12 +7,13 @@ table and the garment is held by the rod.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
-from ugm.tasks import Episodes, Outcome, Stage, Task
+from ugm.tasks import Episodes, Outcome, Primitive, Stage, Task
 
 HANG_POINT = {
     "tops": "neck_back_center",
@@ -54,6 +55,18 @@ class Hang(Task):
             drape=self.drape,
             active=episodes.active.copy(),
         )
+
+    def primitive(
+        self, category: str, stage_index: int, points, scores, *, sim_config=None
+    ) -> Primitive:
+        """``hang``: grasp ``pick0``, pass ``clearance`` above the rod, lower ``drape`` of the
+        garment's length behind it; ``params`` has the rack (table frame, m) when known."""
+        self.check_category(category)
+        params: dict = {"clearance": self.clearance, "drape": self.drape}
+        rack = None if sim_config is None else sim_config.rack
+        if rack is not None:
+            params["rack"] = dataclasses.asdict(rack)
+        return Primitive("hang", {"pick0": np.asarray(points, dtype=np.float64)[0]}, params)
 
     def judge(self, episodes: Episodes) -> list[Outcome]:
         from ugm.sim import metrics

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ugm.tasks import Episodes, Outcome, Stage, Task
+from ugm.tasks import Episodes, Outcome, Primitive, Stage, Task
 
 # (pair name, left point, right point) per category
 PAIRS = {
@@ -65,14 +65,38 @@ class Unfold(Task):
             points[left], points[right] = left, right
         return (Stage("grasp_pairs", points),)
 
+    @staticmethod
+    def pair_scores(scores) -> np.ndarray:
+        """(..., 2 * pairs) point scores -> (..., pairs) the mean score of each grasp pair."""
+        scores = np.asarray(scores, dtype=np.float64)
+        return scores.reshape(*scores.shape[:-1], -1, 2).mean(axis=-1)
+
     def act(self, episodes: Episodes, stage_index: int, points, scores):
         pairs = PAIRS[episodes.category]
         W = episodes.world_count
-        best = scores.reshape(W, len(pairs), 2).mean(axis=2).argmax(axis=1)  # (W,)
+        best = self.pair_scores(scores).argmax(axis=1)  # (W,)
         pick = points.reshape(W, len(pairs), 2, 3)[np.arange(W), best]  # (W, 2, 3)
         for w in np.flatnonzero(episodes.active):
             episodes.info[w].setdefault("pairs", []).append(pairs[best[w]][0])
         return episodes.sim.fling(pick, active=episodes.active.copy())
+
+    def primitive(
+        self, category: str, stage_index: int, points, scores, *, sim_config=None
+    ) -> Primitive:
+        """``fling`` by the best-scored grasp pair (``pick0``, ``pick1``: its left and right
+        point); ``params``: the pair, every pair's mean score and the swing speed."""
+        self.check_category(category)
+        pairs = PAIRS[category]
+        means = self.pair_scores(scores)
+        best = int(means.argmax())
+        pick = np.asarray(points, dtype=np.float64).reshape(len(pairs), 2, 3)[best]
+        params = {
+            "pair": pairs[best][0],
+            "pair_scores": {name: float(m) for (name, _, _), m in zip(pairs, means, strict=True)},
+        }
+        if sim_config is not None:
+            params["speed"] = sim_config.gripper.fling_speed
+        return Primitive("fling", {"pick0": pick[0], "pick1": pick[1]}, params)
 
     def rollout(self, episodes: Episodes, policy) -> None:
         (stage,) = self.stages(episodes.category)

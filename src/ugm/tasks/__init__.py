@@ -20,7 +20,7 @@ from ugm.tasks.registry import (
     load_task,
     task_id,
 )
-from ugm.tasks.task import Between, Episodes, Outcome, Policy, Stage, Task, flat_xy
+from ugm.tasks.task import Between, Episodes, Outcome, Policy, Primitive, Stage, Task, flat_xy
 
 __all__ = [
     "GROUP",
@@ -39,6 +39,7 @@ __all__ = [
     "OursPolicy",
     "Outcome",
     "Policy",
+    "Primitive",
     "RandomPolicy",
     "Stage",
     "Task",

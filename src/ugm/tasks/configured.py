@@ -3,6 +3,7 @@ simulator settings, the garments of a split, and demonstration sets at their def
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -12,9 +13,12 @@ from ugm.tasks.demos import MAX_SHOTS, DemoSet, draw_demos, record_demos
 from ugm.tasks.initial import InitialOptions
 from ugm.tasks.registry import load_task, task_id
 
+log = logging.getLogger("ugm.tasks")
+
 __all__ = [
     "configured_task",
     "demo_path",
+    "demo_set",
     "episode_seed",
     "garments",
     "initial_options",
@@ -94,6 +98,21 @@ def record_demo_set(
         cache_dir=Path(cfg.paths.data_dir) / "tasks",
         resolution=str(cfg.category.resolution),
     )
+
+
+def demo_set(cfg: DictConfig, task, name: str) -> DemoSet:
+    """The demonstrations ``cfg.demo`` names, or those at :func:`demo_path`, recorded there
+    first (as ``ugm-demo`` does) when missing; checked against the task and category."""
+    if cfg.get("demo"):
+        demos = DemoSet.load(cfg.demo)
+    else:
+        path = demo_path(cfg, name)
+        if not path.is_file():
+            log.info("no demonstration at %s: recording one (as ugm-demo does)", path)
+            save_demo_set(record_demo_set(cfg, task, name), path)
+        demos = DemoSet.load(path)
+    demos.check_for(task, cfg.category.name)
+    return demos
 
 
 def save_demo_set(demos: DemoSet, path: Path) -> Path:

@@ -19,7 +19,7 @@ from typing import ClassVar
 import numpy as np
 
 from ugm.tasks._io import read_state, write_npz
-from ugm.tasks.task import Episodes, Outcome, Ref, Stage, Task, flat_vertex
+from ugm.tasks.task import Episodes, Outcome, Primitive, Ref, Stage, Task, flat_vertex
 
 __all__ = ["FoldStep", "FoldStrategy"]
 
@@ -87,6 +87,22 @@ class FoldStrategy(Task):
         return episodes.sim.pick_place(
             points[:, :arms], points[:, arms:], active=episodes.active.copy()
         )
+
+    def primitive(
+        self, category: str, stage_index: int, points, scores, *, sim_config=None
+    ) -> Primitive:
+        """``pick_place``: arm ``a`` picks ``pick{a}`` and places it on ``place{a}``, lifting
+        ``lift_height`` above the higher of the two, at ``speed``."""
+        self.check_category(category)
+        arms = len(self.steps[stage_index].pick)
+        p = np.asarray(points, dtype=np.float64)
+        named = {f"pick{a}": p[a] for a in range(arms)}
+        named |= {f"place{a}": p[arms + a] for a in range(arms)}
+        params: dict = {"arms": arms}
+        if sim_config is not None:
+            params |= {"lift_height": sim_config.gripper.lift_height}
+            params |= {"speed": sim_config.gripper.speed}
+        return Primitive("pick_place", named, params)
 
     def pairs(self) -> list[tuple[Ref, Ref]]:
         """The (pick, place) pairs of every step: what a good fold brings together."""

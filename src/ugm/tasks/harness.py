@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from ugm._atomic import plain_json
 from ugm.tasks import configured
 from ugm.tasks._io import write_json
-from ugm.tasks.demos import DemoSet
 from ugm.tasks.initial import InitialOptions, garment_key, make_initial_states
 from ugm.tasks.policies import POLICIES, make_policy
 from ugm.tasks.task import Episodes, Outcome
@@ -133,8 +133,8 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
                 if e in done:
                     continue
                 record = _record(e, episodes, w, outcomes[w])
-                f.write(json.dumps(record, default=_plain) + "\n")
-                done[e] = json.loads(json.dumps(record, default=_plain))
+                f.write(json.dumps(record, default=plain_json) + "\n")
+                done[e] = json.loads(json.dumps(record, default=plain_json))
                 bar.update(1)
             f.flush()
             os.fsync(f.fileno())
@@ -290,15 +290,7 @@ def _policy(cfg, task, name: str):
     if cfg.policy == "ours":
         if cfg.get("ckpt") is None:
             raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
-        if cfg.get("demo"):
-            demos = DemoSet.load(cfg.demo)
-        else:
-            path = configured.demo_path(cfg, name)
-            if not path.is_file():
-                log.info("no demonstration at %s: recording one (as ugm-demo does)", path)
-                configured.save_demo_set(configured.record_demo_set(cfg, task, name), path)
-            demos = DemoSet.load(path)
-        demos.check_for(task, cfg.category.name)
+        demos = configured.demo_set(cfg, task, name)
     return make_policy(
         cfg.policy, seed=cfg.seed, ckpt=cfg.get("ckpt"), demos=demos, device=cfg.policy_device
     )
@@ -342,17 +334,9 @@ def _check_settings(path: Path, settings: dict) -> None:
         write_json(path, settings)
 
 
-def _plain(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
-
-
 def _json_safe(value):
     """``value`` with NaN as None, tuples as lists and numpy numbers as Python ones."""
-    text = json.dumps(value, default=_plain)
+    text = json.dumps(value, default=plain_json)
     return json.loads(text, parse_constant=lambda _: None)
 
 

@@ -72,13 +72,18 @@ class OursPolicy:
         ckpt: a checkpoint written by ``ugm-train``.
         demos: the demonstrations of the task (one or a few-shot set); each stage's query
             feature per point is the normalised mean of the demos' features at that point.
-        device: torch device of the descriptor.
+        device: torch device of the descriptor; ``"auto"``: the first GPU if there is one.
     """
 
     name = "ours"
 
     def __init__(self, ckpt, demos: DemoSet, *, device: str = "cpu") -> None:
+        import torch
+
         from ugm.learn import Descriptor
+
+        if device == "auto":
+            device = "cuda" if torch.cuda.is_available() else "cpu"
 
         self.descriptor = Descriptor.load(ckpt, device=device)
         self.demos = demos
@@ -102,10 +107,18 @@ class OursPolicy:
             self._queries[stage_index] = mean / np.linalg.norm(mean, axis=1, keepdims=True)
         return self._queries[stage_index]
 
+    def choose(
+        self, stage_index: int, stage: Stage, points: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each of the stage's points matched in a cloud: ``points`` (N, 3) float32, m, in the
+        table frame (z up, the table at z = 0) -> (P,) int64 indices into ``points`` and (P,)
+        float32 cosine scores. What ``ugm-evaluate`` and ``ugm-act`` both choose with."""
+        return self.descriptor.match(self.query(stage_index, stage), points)
+
     def select(
         self, episodes: Episodes, world: int, stage_index: int, stage: Stage, obs: Observation
     ) -> tuple[np.ndarray, np.ndarray]:
-        return self.descriptor.match(self.query(stage_index, stage), obs.points)
+        return self.choose(stage_index, stage, obs.points)
 
 
 def make_policy(

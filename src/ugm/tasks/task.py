@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from ugm.garments import Garment
     from ugm.sim import ActionResult, GarmentSim, Observation
 
-__all__ = ["Between", "Episodes", "Outcome", "Policy", "Stage", "Task", "flat_xy"]
+__all__ = ["Between", "Episodes", "Outcome", "Policy", "Primitive", "Stage", "Task", "flat_xy"]
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,24 @@ class Stage:
     @property
     def point_names(self) -> tuple[str, ...]:
         return tuple(self.points)
+
+
+@dataclass
+class Primitive:
+    """What one stage's chosen points become, for a robot: the simulator primitive the task
+    runs on them, with its points and settings.
+
+    Attributes:
+        name: ``"pick_place"``, ``"fling"``, ``"hang"``, or ``"points"`` (a task that says no
+            more than its chosen points).
+        points: name -> (3,) float64 position in the table frame, m (z up, the table at z = 0),
+            e.g. ``pick0``, ``place0``; every one is one of the stage's chosen points.
+        params: the primitive's other settings (JSON values; lengths in m, speeds in m/s).
+    """
+
+    name: str
+    points: dict[str, np.ndarray]
+    params: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -273,6 +291,19 @@ class Task:
     def judge(self, episodes: Episodes) -> list[Outcome]:
         """Applies the success rule to every world's final state."""
         raise NotImplementedError
+
+    def primitive(
+        self, category: str, stage_index: int, points, scores, *, sim_config=None
+    ) -> Primitive:
+        """What :meth:`act` would run on one world's chosen points of stage ``stage_index``:
+        ``points`` (P, 3) m and ``scores`` (P,), in the order of the stage's points;
+        ``sim_config`` (a ``SimConfig``) gives the settings the simulator would use.
+
+        This default names the chosen points only (primitive ``"points"``); ugm's tasks
+        override it."""
+        stage = self.stages(category)[stage_index]
+        named = dict(zip(stage.point_names, np.asarray(points, dtype=np.float64), strict=True))
+        return Primitive("points", named)
 
     def success_rule(self) -> str:
         """The success rule in words, with its numbers."""
