@@ -205,6 +205,11 @@ def test_python_api_finds_the_table_itself(scene, actor, tmp_path):
     (stage,) = actions.stages
     assert set(stage.rows) <= set(garment) and np.all(stage.scores <= 1.0)
     assert np.array_equal(stage.points, cloud.astype(np.float32)[stage.rows])
+    matrix = np.eye(4)
+    matrix[:3, :3], matrix[:3, 3] = r_wc, centre
+    known = actor.act(cloud.astype(np.float32), camera=matrix)  # the extrinsics, as an array
+    assert known.frame.source == "extrinsics"
+    assert np.allclose(known.frame.rotation, actions.frame.rotation, atol=0.01)
     json_path, picture = actor.save(actions, tmp_path)
     assert json.loads(json_path.read_text())["frame"]["source"] == "plane fit"
     assert picture.is_file()
@@ -276,6 +281,8 @@ def test_bad_clouds_get_clear_errors(actor):
         actor.act(table_and_cloth(4000, 400, half=0.02))
     with pytest.raises(ValueError, match="no stage 'step9'"):
         actor.act(table_and_cloth(4000, 3000), stage="step9")
+    with pytest.raises(CloudError, match="not a rotation"):
+        actor.act(table_and_cloth(4000, 3000), camera=2.0 * np.eye(4))
 
 
 def test_cut_off_garment_is_refused(scene):
@@ -305,3 +312,25 @@ def test_config_builds_the_actor(scene):
         capture_output=True, text=True, env=env, check=True,
     ).stdout  # fmt: skip
     assert "cloud: ???" in out and "observe_points: 10000" in out
+
+
+def test_tasks_describe_their_primitives():
+    """What each built-in task would run on chosen points, as ugm-act reports it."""
+    from ugm.sim import RackConfig, SimConfig
+    from ugm.tasks import load_task
+
+    config = SimConfig(rack=RackConfig())
+    points = np.arange(24, dtype=np.float64).reshape(8, 3)
+    scores = np.array([0.1, 0.2, 0.3, 0.3, 0.9, 0.8, 0.5, 0.5])
+    fling = load_task("unfold").primitive("tops", 0, points, scores, sim_config=config)
+    assert fling.name == "fling" and fling.params["pair"] == "bottom_corners"
+    assert np.array_equal(fling.points["pick0"], points[4])
+    assert np.array_equal(fling.points["pick1"], points[5])
+    assert fling.params["pair_scores"]["shoulders"] == pytest.approx(0.15)
+    assert fling.params["speed"] == config.gripper.fling_speed
+    hang = load_task("hang").primitive("dress", 0, points[:1], scores[:1], sim_config=config)
+    assert hang.name == "hang" and np.array_equal(hang.points["pick0"], points[0])
+    assert hang.params["rack"]["rod_height"] == RackConfig().rod_height
+    fold = load_task("fold.one-arm").primitive("tops", 2, points[:2], scores[:2])
+    assert fold.name == "pick_place" and fold.params == {"arms": 1}
+    assert np.array_equal(fold.points["place0"], points[1])

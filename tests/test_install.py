@@ -86,9 +86,9 @@ def test_wheel_ships_the_configs(installed):
 
 
 def test_console_scripts_run_from_an_empty_directory(installed, tmp_path):
-    """``ugm-tasks``, ``ugm-train --cfg job`` and a demonstration recorded in the simulator,
-    from an empty directory: the imported ugm is the installed one, the outputs land under the
-    directory and nothing is written into the install."""
+    """``ugm-tasks``, ``ugm-train --cfg job``, ``ugm-act --cfg job`` and a demonstration
+    recorded in the simulator, from an empty directory: the imported ugm is the installed one,
+    the outputs land under the directory and nothing is written into the install."""
     before = files(installed)
     where = subprocess.run(
         [str(PYTHON), "-c", "import ugm.conf; print(ugm.conf.CONF_DIR)"],
@@ -101,6 +101,8 @@ def test_console_scripts_run_from_an_empty_directory(installed, tmp_path):
     assert "fold.thirds" in listing and "fold.diagonal" in listing and "unfold" in listing
     job = run(installed, tmp_path, "ugm-train", "category=tops", "experiment=cpu", "--cfg", "job")
     assert "profile: cpu" in job and "resolution: tiny" in job and "name: tops" in job
+    act = run(installed, tmp_path, "ugm-act", "cloud=scan.ply", "ckpt=model.ckpt", "--cfg", "job")
+    assert "cloud: scan.ply" in act and "min_height: 0.003" in act
     assert not list(tmp_path.iterdir()), "--cfg job writes nothing"
 
     out = run(installed, tmp_path, "ugm-demo", "task=fold", "strategy=left-right",

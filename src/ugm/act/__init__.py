@@ -17,7 +17,13 @@ code ``ugm-evaluate``'s ``ours`` policy runs. Bad clouds raise :class:`CloudErro
 from ugm.act._src.actor import Actions, Actor, StageActions
 from ugm.act._src.cloud import FORMATS, CloudError, read_cloud
 from ugm.act._src.segment import GarmentOptions, segment_garment
-from ugm.act._src.table import PlaneOptions, TableFrame, find_table, read_extrinsics
+from ugm.act._src.table import (
+    PlaneOptions,
+    TableFrame,
+    extrinsics_frame,
+    find_table,
+    read_extrinsics,
+)
 
 __all__ = [
     "FORMATS",
@@ -28,6 +34,7 @@ __all__ = [
     "PlaneOptions",
     "StageActions",
     "TableFrame",
+    "extrinsics_frame",
     "find_table",
     "read_cloud",
     "read_extrinsics",

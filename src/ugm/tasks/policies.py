@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -88,6 +89,7 @@ class OursPolicy:
         self.descriptor = Descriptor.load(ckpt, device=device)
         self.demos = demos
         self._queries: dict[int, np.ndarray] = {}
+        self._cloud: tuple[bytes, np.ndarray] | None = None  # the last cloud's features
 
     def query(self, stage_index: int, stage: Stage) -> np.ndarray:
         """(P, D) unit query features of the stage's points, from the demonstrations."""
@@ -107,13 +109,32 @@ class OursPolicy:
             self._queries[stage_index] = mean / np.linalg.norm(mean, axis=1, keepdims=True)
         return self._queries[stage_index]
 
+    def cloud_features(self, points: np.ndarray) -> np.ndarray:
+        """(N, D) float32 descriptor features of ``points`` (N, 3) m; the last cloud's are
+        kept, so the stages chosen on one cloud run the network once."""
+        points = np.ascontiguousarray(points, dtype=np.float32)
+        key = hashlib.sha1(points).digest() + str(points.shape).encode()
+        if self._cloud is None or self._cloud[0] != key:
+            self._cloud = (key, self.descriptor.features(points))
+        return self._cloud[1]
+
     def choose(
         self, stage_index: int, stage: Stage, points: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Each of the stage's points matched in a cloud: ``points`` (N, 3) float32, m, in the
         table frame (z up, the table at z = 0) -> (P,) int64 indices into ``points`` and (P,)
         float32 cosine scores. What ``ugm-evaluate`` and ``ugm-act`` both choose with."""
-        return self.descriptor.match(self.query(stage_index, stage), points)
+        import torch
+
+        from ugm.models import match_features
+
+        device = self.descriptor.device
+        query = torch.as_tensor(
+            np.asarray(self.query(stage_index, stage), np.float32), device=device
+        )
+        target = torch.as_tensor(self.cloud_features(points), device=device)
+        index, score = match_features(query, target)
+        return index.cpu().numpy().astype(np.int64), score.float().cpu().numpy()
 
     def select(
         self, episodes: Episodes, world: int, stage_index: int, stage: Stage, obs: Observation

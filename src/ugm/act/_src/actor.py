@@ -9,7 +9,6 @@ camera samples it, and each stage's points are chosen by the very code ``ugm-eva
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import os
 from dataclasses import dataclass, field
@@ -19,7 +18,13 @@ import numpy as np
 
 from ugm.act._src.cloud import check_points, metres_per_unit, read_cloud
 from ugm.act._src.segment import GarmentOptions, segment_garment
-from ugm.act._src.table import PlaneOptions, TableFrame, find_table, read_extrinsics
+from ugm.act._src.table import (
+    PlaneOptions,
+    TableFrame,
+    extrinsics_frame,
+    find_table,
+    read_extrinsics,
+)
 from ugm.tasks.task import Primitive
 
 __all__ = ["Actions", "Actor", "StageActions"]
@@ -216,9 +221,10 @@ class Actor:
             cloud: a point-cloud file (.ply, .pcd, .npz, .npy) or an (N, 3) / (H, W, 3) array,
                 in any camera frame, metres or millimetres; NaN points (an organised cloud's
                 holes) are skipped.
-            camera: the camera's extrinsics (a JSON file, see ``read_extrinsics``, or a
-                :class:`TableFrame`); None: the table plane is found in the cloud, seen from
-                the cloud's origin.
+            camera: the camera's extrinsics: a JSON file (see ``read_extrinsics``), a (4, 4)
+                camera-to-world matrix (z up, m, the table at z = 0), or a
+                :class:`TableFrame`; None: the table plane is found in the cloud, seen from the
+                cloud's origin.
             units: ``"m"``, ``"mm"`` or ``"auto"``.
             stage: one stage by name; None: every stage, each chosen on this cloud.
 
@@ -232,10 +238,12 @@ class Actor:
         raw = read_cloud(cloud) if isinstance(cloud, str | os.PathLike) else cloud
         raw, finite = check_points(raw, source)
         scale, unit = metres_per_unit(raw[finite], units, source)
-        if isinstance(camera, TableFrame):
-            frame = dataclasses.replace(camera, scale=scale)
-        elif camera is not None:
+        if isinstance(camera, TableFrame):  # it holds its own unit
+            frame, unit = camera, "m" if camera.scale == 1.0 else "mm"
+        elif isinstance(camera, str | os.PathLike):
             frame = read_extrinsics(camera, scale)
+        elif camera is not None:
+            frame = extrinsics_frame(camera, scale)
         else:
             frame = find_table(raw[finite], scale, self.plane, source)
         table = frame.to_table(raw[finite])  # (M, 3) m

@@ -41,7 +41,7 @@ def draw_actions(actions, policy, path: str | os.PathLike) -> Path:
     import matplotlib.pyplot as plt
 
     descriptor = policy.descriptor
-    cloud_features = descriptor.features(actions.sample_table)  # (N, D)
+    cloud_features = policy.cloud_features(actions.sample_table)  # (N, D), as chosen with
     rows = len(actions.stages)
     fig, axes = plt.subplots(rows, 2, figsize=(10, 5 * rows), squeeze=False)
     for r, stage in enumerate(actions.stages):

@@ -12,7 +12,7 @@ import numpy as np
 
 from ugm.act._src.cloud import CloudError
 
-__all__ = ["PlaneOptions", "TableFrame", "find_table", "read_extrinsics"]
+__all__ = ["PlaneOptions", "TableFrame", "extrinsics_frame", "find_table", "read_extrinsics"]
 
 
 @dataclass(frozen=True)
@@ -90,22 +90,49 @@ def read_extrinsics(path: str | os.PathLike, scale: float) -> TableFrame:
         raise CloudError(f"camera extrinsics {str(path)!r}: units {units!r}, valid are m, mm")
     per_unit = 1.0 if units == "m" else 1.0e-3
     try:
-        matrix = np.asarray(data["camera_to_world"], dtype=np.float64)
         table_height = float(data.get("table_height", 0.0)) * per_unit
     except (TypeError, ValueError) as err:
-        raise CloudError(f"camera extrinsics {str(path)!r}: {err}") from err
+        raise CloudError(f"camera extrinsics {str(path)!r}: table_height: {err}") from err
+    return extrinsics_frame(
+        data["camera_to_world"],
+        scale,
+        table_height=table_height,
+        translation_scale=per_unit,
+        source=f"camera extrinsics {str(path)!r}",
+    )
+
+
+def extrinsics_frame(
+    camera_to_world,
+    scale: float,
+    *,
+    table_height: float = 0.0,
+    translation_scale: float = 1.0,
+    source: str = "camera_to_world",
+) -> TableFrame:
+    """A :class:`TableFrame` from the camera's pose: ``camera_to_world`` (4, 4) or (3, 4), a
+    rigid map into a world frame with z up whose translation times ``translation_scale`` is
+    in metres, and the table's height ``table_height`` (m) in that frame.
+
+    Raises:
+        CloudError: a matrix of the wrong shape, not finite, or not a rotation.
+    """
+    try:
+        matrix = np.asarray(camera_to_world, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise CloudError(f"{source}: camera_to_world is not a matrix of numbers: {err}") from err
     if matrix.shape not in ((4, 4), (3, 4)) or not np.all(np.isfinite(matrix)):
         raise CloudError(
-            f"camera extrinsics {str(path)!r}: camera_to_world must be a finite 4x4 or 3x4 "
-            f"matrix, got shape {matrix.shape}"
+            f"{source}: camera_to_world must be a finite 4x4 or 3x4 matrix, got shape "
+            f"{matrix.shape}"
         )
     rotation = matrix[:3, :3]
     if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-4) or np.linalg.det(rotation) < 0:
         raise CloudError(
-            f"camera extrinsics {str(path)!r}: the upper-left 3x3 of camera_to_world is not a "
-            "rotation (orthonormal, determinant +1)"
+            f"{source}: the upper-left 3x3 of camera_to_world is not a rotation (orthonormal, "
+            "determinant +1)"
         )
-    translation = matrix[:3, 3] * per_unit - np.array([0.0, 0.0, table_height])
+    translation = matrix[:3, 3] * translation_scale - np.array([0.0, 0.0, table_height])
     return TableFrame(rotation, translation, scale, "extrinsics")
 
 
