@@ -129,9 +129,12 @@ def main(argv: list[str] | None = None) -> dict:
         policy = make_policy("ours", ckpt=ckpt, demos=demos, device=args.device)
         actor = Actor(policy, task, category="tops", points=args.points)
         policy.query(0, task.stages("tops")[0]), policy.query(1, task.stages("tops")[1])
-        actions = timed(
-            results, "Actor.act (2 stages)", lambda: actor.act(tmp / "scan.ply"), args.repeat
-        )
+
+        def act():  # a new sample of the garment each run, so the network runs each time
+            actor.seed += 1
+            return actor.act(tmp / "scan.ply")
+
+        actions = timed(results, "Actor.act (2 stages)", act, args.repeat)
         timed(results, "Actor.save (json + png)", lambda: actor.save(actions, tmp), 1)
     results.update(resolution=args.resolution, points=args.points, device=args.device)
     if args.json:

@@ -89,6 +89,7 @@ class OursPolicy:
         self.descriptor = Descriptor.load(ckpt, device=device)
         self.demos = demos
         self._queries: dict[int, np.ndarray] = {}
+        self._demo_features: dict[tuple[int, int], np.ndarray] = {}
         self._cloud: tuple[bytes, np.ndarray] | None = None  # the last cloud's features
 
     def query(self, stage_index: int, stage: Stage) -> np.ndarray:
@@ -103,11 +104,20 @@ class OursPolicy:
                         f"task's stage {stage.name!r} has {list(stage.point_names)}: record the "
                         "demo again (ugm-demo)"
                     )
-                f = self.descriptor.features(recorded.points)  # (N, D)
+                f = self.demo_features(self.demos.demos.index(demo), stage_index)  # (N, D)
                 feats.append(f[recorded.indices])  # (P, D)
             mean = np.mean(feats, axis=0)
             self._queries[stage_index] = mean / np.linalg.norm(mean, axis=1, keepdims=True)
         return self._queries[stage_index]
+
+    def demo_features(self, demo: int, stage_index: int) -> np.ndarray:
+        """(N, D) float32 features of demo ``demo``'s observation at stage ``stage_index``
+        (computed once)."""
+        key = (demo, stage_index)
+        if key not in self._demo_features:
+            points = self.demos.demos[demo].stages[stage_index].points
+            self._demo_features[key] = self.descriptor.features(points)
+        return self._demo_features[key]
 
     def cloud_features(self, points: np.ndarray) -> np.ndarray:
         """(N, D) float32 descriptor features of ``points`` (N, 3) m; the last cloud's are

@@ -14,6 +14,14 @@ from ugm._atomic import write_atomic
 __all__ = ["draw_actions"]
 
 
+DRAWN = 5000
+"""Points drawn per cloud (and matched for their colour)."""
+
+
+def _some(n: int, most: int, rng: np.random.Generator) -> np.ndarray:
+    return np.sort(rng.choice(n, most, replace=False)) if n > most else np.arange(n)
+
+
 def place_colours(points: np.ndarray) -> np.ndarray:
     """(N, 3) RGB in [0, 1] of a cloud's places: red = x, green = y across its box, blue = up."""
     from ugm.garments import template_colors
@@ -40,22 +48,25 @@ def draw_actions(actions, policy, path: str | os.PathLike) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    descriptor = policy.descriptor
-    cloud_features = policy.cloud_features(actions.sample_table)  # (N, D), as chosen with
+    rng = np.random.default_rng(0)
+    shown = _some(len(actions.sample_table), DRAWN, rng)  # the picture needs no more
+    cloud = actions.sample_table[shown]
+    cloud_features = policy.cloud_features(actions.sample_table)[shown]  # as chosen with
     rows = len(actions.stages)
     fig, axes = plt.subplots(rows, 2, figsize=(10, 5 * rows), squeeze=False)
     for r, stage in enumerate(actions.stages):
         k = next(i for i, s in enumerate(policy.demos.demos[0].stages) if s.name == stage.name)
         demo = policy.demos.demos[0].stages[k]
-        colours = place_colours(demo.points)
-        best = nearest_feature(cloud_features, descriptor.features(demo.points))
+        some = _some(len(demo.points), DRAWN, rng)
+        colours = place_colours(demo.points[some])
+        best = nearest_feature(cloud_features, policy.demo_features(0, k)[some])
         left, right = axes[r]
-        _scatter(left, demo.points, colours)
+        _scatter(left, demo.points[some], colours)
         _mark(left, demo.points[demo.indices], demo.point_names, None)
         left.set_title(f"demo of {actions.task}, {stage.name}: coloured by place", fontsize=9)
         if len(actions.table_xy):
             right.scatter(*actions.table_xy.T, s=1, c="0.85", linewidths=0)
-        _scatter(right, actions.sample_table, colours[best])
+        _scatter(right, cloud, colours[best])
         _mark(right, stage.points_table, stage.point_names, stage.scores)
         low = actions.sample_table[:, :2].min(axis=0) - 0.1
         high = actions.sample_table[:, :2].max(axis=0) + 0.1
