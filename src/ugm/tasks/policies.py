@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,17 +73,24 @@ class OursPolicy:
         ckpt: a checkpoint written by ``ugm-train``.
         demos: the demonstrations of the task (one or a few-shot set); each stage's query
             feature per point is the normalised mean of the demos' features at that point.
-        device: torch device of the descriptor.
+        device: torch device of the descriptor; ``"auto"``: the first GPU if there is one.
     """
 
     name = "ours"
 
     def __init__(self, ckpt, demos: DemoSet, *, device: str = "cpu") -> None:
+        import torch
+
         from ugm.learn import Descriptor
+
+        if device == "auto":
+            device = "cuda" if torch.cuda.is_available() else "cpu"
 
         self.descriptor = Descriptor.load(ckpt, device=device)
         self.demos = demos
         self._queries: dict[int, np.ndarray] = {}
+        self._demo_features: dict[tuple[int, int], np.ndarray] = {}
+        self._cloud: tuple[bytes, np.ndarray] | None = None  # the last cloud's features
 
     def query(self, stage_index: int, stage: Stage) -> np.ndarray:
         """(P, D) unit query features of the stage's points, from the demonstrations."""
@@ -96,16 +104,52 @@ class OursPolicy:
                         f"task's stage {stage.name!r} has {list(stage.point_names)}: record the "
                         "demo again (ugm-demo)"
                     )
-                f = self.descriptor.features(recorded.points)  # (N, D)
+                f = self.demo_features(self.demos.demos.index(demo), stage_index)  # (N, D)
                 feats.append(f[recorded.indices])  # (P, D)
             mean = np.mean(feats, axis=0)
             self._queries[stage_index] = mean / np.linalg.norm(mean, axis=1, keepdims=True)
         return self._queries[stage_index]
 
+    def demo_features(self, demo: int, stage_index: int) -> np.ndarray:
+        """(N, D) float32 features of demo ``demo``'s observation at stage ``stage_index``
+        (computed once)."""
+        key = (demo, stage_index)
+        if key not in self._demo_features:
+            points = self.demos.demos[demo].stages[stage_index].points
+            self._demo_features[key] = self.descriptor.features(points)
+        return self._demo_features[key]
+
+    def cloud_features(self, points: np.ndarray) -> np.ndarray:
+        """(N, D) float32 descriptor features of ``points`` (N, 3) m; the last cloud's are
+        kept, so the stages chosen on one cloud run the network once."""
+        points = np.ascontiguousarray(points, dtype=np.float32)
+        key = hashlib.sha1(points).digest() + str(points.shape).encode()
+        if self._cloud is None or self._cloud[0] != key:
+            self._cloud = (key, self.descriptor.features(points))
+        return self._cloud[1]
+
+    def choose(
+        self, stage_index: int, stage: Stage, points: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each of the stage's points matched in a cloud: ``points`` (N, 3) float32, m, in the
+        table frame (z up, the table at z = 0) -> (P,) int64 indices into ``points`` and (P,)
+        float32 cosine scores. What ``ugm-evaluate`` and ``ugm-act`` both choose with."""
+        import torch
+
+        from ugm.models import match_features
+
+        device = self.descriptor.device
+        query = torch.as_tensor(
+            np.asarray(self.query(stage_index, stage), np.float32), device=device
+        )
+        target = torch.as_tensor(self.cloud_features(points), device=device)
+        index, score = match_features(query, target)
+        return index.cpu().numpy().astype(np.int64), score.float().cpu().numpy()
+
     def select(
         self, episodes: Episodes, world: int, stage_index: int, stage: Stage, obs: Observation
     ) -> tuple[np.ndarray, np.ndarray]:
-        return self.descriptor.match(self.query(stage_index, stage), obs.points)
+        return self.choose(stage_index, stage, obs.points)
 
 
 def make_policy(
