@@ -26,6 +26,3 @@ trainer:
   accelerator: cpu
   precision: "32"
   log_every_n_steps: 2
-phase:
-  fa:
-    demos: 2

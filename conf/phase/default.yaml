@@ -1,6 +1,8 @@
 # Training phases (ugm.learn.phases), each a Lightning callback adding its loss term while it
 # is active (start/stop: fractions of trainer.max_steps). An ablation drops one:
-#   ugm-train '~phase.cd'    (w/o CD; likewise ~phase.co, ~phase.c2f, ~phase.fa)
+#   ugm-train '~phase.cd'    (w/o CD; likewise ~phase.co, ~phase.c2f)
+# Few-shot adaptation (FA) is not here: it follows training, on a task's demonstrations
+# (ugm-adapt ckpt=... task=..., conf/adapt.yaml); its ablation is the checkpoint before it.
 cd:   # cross-deformation InfoNCE (eq. 1)
   weight: 1.0
   start: 0.0
@@ -16,10 +18,3 @@ c2f:  # coarse-to-fine: online mistakes as distance-weighted negatives (eq. 3)
   alpha: 0.5            # cosine score above which a wrong point counts
   beta: 0.05            # m on the flat garment beyond which a point is wrong
   hard_negatives: 150
-fa:   # few-shot adaptation on <= 5 demonstrations' functional points
-  weight: 1.0
-  start: 0.9
-  stop: 1.0
-  demos: 5
-  keypoints: null       # functional point names; null = all the category's keypoints
-  negatives: 150

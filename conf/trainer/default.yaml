@@ -1,5 +1,5 @@
 # Lightning Trainer and the optimisation (ugm.learn.CorrespondenceLearner).
-max_steps: 40000          # the paper's coarse stage; C2F and FA take the last part (conf/phase)
+max_steps: 40000          # the paper's coarse stage; C2F takes the last part (conf/phase)
 steps_per_epoch: 1000     # batches per epoch (pairs are drawn afresh); validation after each
 val_pairs: 64             # fixed validation pairs
 eval_pairs: 200           # held-out test pairs for the final correspondence evaluation

@@ -25,11 +25,13 @@ from omegaconf import DictConfig, OmegaConf
 from ugm.data.generate import CONF_DIR
 
 log = logging.getLogger("ugm.train")
-PHASE_TITLES = {"cd": "CD", "co": "CO", "c2f": "C2F", "fa": "FA"}
+PHASE_TITLES = {"cd": "CD", "co": "CO", "c2f": "C2F"}
+"""The training phases; few-shot adaptation (FA) follows training, in ``ugm-adapt``."""
 
 
 def ablation_name(phases: list[str]) -> str:
-    """``"full"`` with every phase, else ``"w/o CD"`` (etc.) for the phases left out."""
+    """``"full"`` with every training phase, else ``"w/o CD"`` (etc.) for those left out.
+    FA is not among them: its ablation is a checkpoint before and after ``ugm-adapt``."""
     missing = [PHASE_TITLES[p] for p in PHASE_TITLES if p not in phases]
     return "full" if not missing else "w/o " + "+".join(missing)
 
@@ -70,6 +72,11 @@ def build_phases(cfg: DictConfig) -> list:
 
     phases = []
     for name, settings in (cfg.phase or {}).items():
+        if name == "fa":
+            raise ValueError(
+                "conf/phase names 'fa': few-shot adaptation runs after training, on a task's "
+                "demonstrations: ugm-adapt ckpt=<model.ckpt> task=... (drop phase.fa)"
+            )
         if name not in PHASES:
             raise ValueError(f"unknown phase {name!r} in conf/phase: valid are {list(PHASES)}")
         if settings is not None:

@@ -152,13 +152,21 @@ def correspondence_picture(
     return path
 
 
-def log_eval_run(metrics: dict, *, directory: Path, config: dict, mode: str = "offline") -> None:
-    """Logs the metrics as a wandb run of job type ``eval_corr`` (offline by default)."""
+def log_eval_run(
+    metrics: dict,
+    *,
+    directory: Path,
+    config: dict,
+    mode: str = "offline",
+    job_type: str = "eval_corr",
+) -> None:
+    """Logs the metrics as a wandb run of ``job_type`` (``eval_corr``; ``eval_adapt`` for
+    ``ugm-adapt``), offline by default."""
     import wandb
 
     run = wandb.init(
         project="ugm",
-        job_type="eval_corr",
+        job_type=job_type,
         dir=str(directory),
         config=config,
         mode=mode,

@@ -3,20 +3,28 @@
     CrossDeformation   CD, eq. 1: one garment in two states
     CrossObject        CO, eq. 2: skeleton points of two garments
     CoarseToFine       C2F, eq. 3: the model's own mistakes, mined online, weighted by distance
-    FewShotAdaptation  FA: a few demonstrations' functional points pulled together
+    FewShotAdaptation  FA: a task's demonstrated points pulled together, after training
 
 A phase is active from ``start`` to ``stop``, fractions of the run's ``max_steps``. Leaving a
 phase out of ``conf/phase`` is that ablation: its loss term and, for CD and CO, its pairs go.
+FA is not a training phase: ``ugm-adapt`` runs it on a trained checkpoint (its ablation is the
+checkpoint before and after).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import lightning as L
 import numpy as np
 import torch
 
-from ugm.data.pairs import DEFORM, OBJECT, traced_points, view
+from ugm.data.functional import FUNCTIONAL, FunctionalPairs
+from ugm.data.pairs import DEFORM, OBJECT
 from ugm.learn.losses import info_nce, weighted_info_nce
+
+if TYPE_CHECKING:
+    from ugm.tasks.demos import DemoSet
 
 
 def gather_points(features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -145,80 +153,79 @@ class CoarseToFine(Phase):
         )
 
 
-class FewShotAdaptation(Phase):
-    """FA: a few demonstrations (garment states whose functional points are annotated) are
-    pulled together point for point, so the task's points match across garments.
+class FewShotAdaptation(_PairPhase):
+    """FA: after training, a few demonstrations of one task make its functional points match.
 
-    The demonstrations are drawn from the training shards: ``demos`` different garments, each
-    in a random self-play state, annotated with the category's named keypoints ``keypoints``
-    (all of them by default) as the functional points. Each step pairs two of them: keypoint i
-    of one attracts keypoint i of the other (InfoNCE, negatives uniform over the other cloud).
+    Run by ``ugm-adapt`` (``ugm.learn.adapt``) as a short fit of a trained checkpoint, not in
+    training. The demonstrations (``ugm.tasks.DemoSet``, 2 to 5 of them, on different garments
+    and states) give, for each stage of the task, an observed cloud and the index of each of
+    the stage's points in it. Each pair of the batch (``ugm.data.functional.FunctionalPairs``) is two demos
+    of one stage: functional point i of one attracts point i of the other (InfoNCE, eq. 2 with
+    functional points for skeleton points), negatives uniform over the other cloud but not
+    within ``exclusion_radius`` of the positive. BatchNorm stays in eval mode (its running
+    statistics frozen): a batch of a few demo clouds would otherwise overwrite what training
+    learned from thousands.
 
     Args:
-        demos: demonstrations (<= 5, as in the paper).
-        keypoints: functional point names; None for all the garment's keypoints.
+        demos: the task's demonstrations.
         negatives: negatives per functional point.
+        exclusion_radius: no negative lies this close to its positive in the observed cloud, m.
+        max_demo_error: a demonstrated point farther than this from its true place on the flat
+            garment (its place was hidden) is left out, m.
+        points: points per cloud in a pair (None: the smallest demo cloud's size).
+        freeze_batchnorm: keep BatchNorm layers in eval mode.
+        seed: seeds the pairs.
     """
 
-    name = "fa"
+    name, kind = "fa", FUNCTIONAL
 
     def __init__(
         self,
         *,
-        demos: int = 5,
-        keypoints: list[str] | None = None,
+        demos: DemoSet,
         negatives: int = 150,
+        exclusion_radius: float = 0.03,
+        max_demo_error: float = 0.05,
+        points: int | None = None,
+        freeze_batchnorm: bool = True,
         weight: float = 1.0,
-        start: float = 0.9,
+        start: float = 0.0,
         stop: float = 1.0,
         seed: int = 0,
     ) -> None:
         super().__init__(weight=weight, start=start, stop=stop)
-        if not 2 <= demos <= 5:
-            raise ValueError(f"fa: demos must be 2 to 5 (few-shot), got {demos}")
-        self.demos, self.keypoints, self.negatives, self.seed = demos, keypoints, negatives, seed
-        self.clouds: list[tuple[np.ndarray, np.ndarray]] = []  # (N, 3) points, (K,) indices
-
-    def setup(self, trainer, pl_module, stage: str) -> None:
-        datamodule = trainer.datamodule
-        datamodule.setup(stage)
-        shards = datamodule.shards["train"]
-        if len(shards) < self.demos:
+        if not 2 <= len(demos.demos) <= 5:
             raise ValueError(
-                f"fa: {self.demos} demos need as many train garments, got {len(shards)}"
+                f"fa: few-shot adaptation needs 2 to 5 demonstrations, the {demos.task!r} set "
+                f"has {len(demos.demos)} (record more: ugm-demo shots=5)"
             )
-        rng = np.random.default_rng([self.seed, 7])
-        names = self.keypoints or sorted(shards[0].garment.keypoints)
-        missing = [n for n in names if n not in shards[0].garment.keypoints]
-        if missing:
-            valid = sorted(shards[0].garment.keypoints)
-            raise ValueError(f"fa: unknown keypoint(s) {missing}: valid are {valid}")
-        self.clouds = []
-        for i in rng.choice(len(shards), size=self.demos, replace=False):
-            shard = shards[i]
-            v = view(shard, int(rng.integers(shard.num_states)), datamodule.pairs.points, rng)
-            vertices = np.array([shard.garment.keypoints[n] for n in names])
-            self.clouds.append((v.points, traced_points(v, vertices)))
+        self.demos, self.freeze_batchnorm = demos, freeze_batchnorm
+        self.clouds = [
+            [(s.points, np.where(s.errors <= max_demo_error, s.indices, -1)) for s in d.stages]
+            for d in demos.demos
+        ]
+        self.settings = {
+            "negatives": negatives,
+            "exclusion_radius": exclusion_radius,
+            "points": points,
+            "seed": seed,
+        }
+        self.pairs(length=1)  # checks the settings against the demos now
 
-    def loss(self, learner, batch, features_a, features_b):
-        rng = np.random.default_rng([self.seed, learner.global_step])
-        i, j = rng.choice(len(self.clouds), size=2, replace=False)
-        (points_i, index_i), (points_j, index_j) = self.clouds[i], self.clouds[j]
-        both = (index_i >= 0) & (index_j >= 0)
-        if not both.any():
-            return None
-        points = torch.as_tensor(np.stack([points_i, points_j]), device=learner.device)
-        features = learner.model(points)  # (2, N, D)
-        query = features[0, torch.as_tensor(index_i[both], device=learner.device)]  # (K, D)
-        positive = features[1, torch.as_tensor(index_j[both], device=learner.device)]  # (K, D)
-        negative_index = rng.integers(0, len(points_j), size=(int(both.sum()), self.negatives))
-        negative = features[1, torch.as_tensor(negative_index, device=learner.device)]  # (K, M, D)
-        return info_nce(query, positive, negative, temperature=learner.temperature)
+    def pairs(self, *, length: int) -> FunctionalPairs:
+        """``length`` functional pairs of the demonstrations (the fit's training data)."""
+        return FunctionalPairs(self.clouds, length=length, **self.settings)
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if self.freeze_batchnorm:  # Lightning puts the module in train mode: undo it for BN
+            for module in pl_module.modules():
+                if isinstance(module, torch.nn.modules.batchnorm._BatchNorm):
+                    module.eval()
 
 
 PHASES = {
     "cd": CrossDeformation,
     "co": CrossObject,
     "c2f": CoarseToFine,
-    "fa": FewShotAdaptation,
 }
+"""The training phases (``conf/phase``); FA runs after training, in ``ugm-adapt``."""

@@ -4,7 +4,9 @@ Task evaluation runs (`ugm-evaluate`, job_type "evaluate") fill one success-rate
 (policies x initial states x categories, like the paper's Tables 1-3) and the ablation table
 (w/o CO, w/o CD, w/o C2F, w/o FA and the full method x the task settings that have ablation
 runs, like Table 4). Correspondence evaluation runs (`ugm-eval-corr`, job_type "eval_corr") fill
-the correspondence-quality table. Where several runs fill one cell, the newest run (by wandb's
+the correspondence-quality table; few-shot adaptation runs (`ugm-adapt`, job_type "eval_adapt")
+the adaptation table: the task's points on held-out garments without FA (the trained
+checkpoint) and with it. Where several runs fill one cell, the newest run (by wandb's
 start time) is shown and a note under the table names the others.
 """
 
@@ -30,6 +32,8 @@ PAIR_KINDS = ("deform", "object")
 CORR_METRICS = {"mean_error_cm": "error (cm)", "acc_2cm": "acc@2cm", "acc_5cm": "acc@5cm"}
 CORR_KEY = re.compile(r"^([^/]+)/([^/]+)/(" + "|".join(CORR_METRICS) + r")$")
 TASK_CONFIG_KEYS = ("task", "category", "policy", "init", "ablation")
+ADAPT_METHODS = {"before": "w/o FA", "after": "FA"}  # ugm-adapt's summary prefixes
+ADAPT_CONFIG_KEYS = ("task", "category", "ablation")
 
 
 @dataclass(frozen=True)
@@ -45,6 +49,16 @@ class _TaskResult:
     ci: tuple[float, float] | None  # 0-1
     episodes: int | None
     failed_episodes: int
+
+
+@dataclass(frozen=True)
+class _AdaptResult:
+    run: Run
+    task: str
+    category: str
+    ablation: str  # how the adapted checkpoint was trained
+    shots: int | None
+    metrics: dict[tuple[str, str], float]  # (method, metric) -> value; oracle error too
 
 
 @dataclass(frozen=True)
@@ -95,16 +109,18 @@ def build_tables(runs: list[Run]) -> dict[str, str]:
     Returns:
         Section name -> Markdown (a heading, the table, its source-run count and notes), in
         report order: one section per task with runs ("unfold", "fold", "hang", then other
-        tasks), "ablation" (if any ablation runs), "correspondence" (if any eval_corr runs), and
-        "runs" (what was read and what was skipped).
+        tasks), "ablation" (if any ablation runs), "correspondence" (if any eval_corr runs),
+        "adaptation" (if any eval_adapt runs) and "runs" (what was read and what was skipped).
     """
-    task_results, corr_results, skipped = [], [], []
+    task_results, corr_results, adapt_results, skipped = [], [], [], []
     for run in runs:
         try:
             if run.job_type == "evaluate":
                 task_results.append(_task_result(run))
             elif run.job_type == "eval_corr":
                 corr_results.append(_corr_result(run))
+            elif run.job_type == "eval_adapt":
+                adapt_results.append(_adapt_result(run))
         except ValueError as e:
             skipped.append((run, str(e)))
     tables: dict[str, str] = {}
@@ -118,7 +134,9 @@ def build_tables(runs: list[Run]) -> dict[str, str]:
         )
     if corr_results:
         tables["correspondence"] = _correspondence_table(corr_results)
-    tables["runs"] = _runs_section(runs, task_results, corr_results, skipped)
+    if adapt_results:
+        tables["adaptation"] = _adaptation_table(adapt_results)
+    tables["runs"] = _runs_section(runs, task_results, corr_results, adapt_results, skipped)
     return tables
 
 
@@ -164,16 +182,38 @@ def _corr_result(run: Run) -> _CorrResult:
         match = CORR_KEY.match(key)
         if match:
             method, kind, metric = match.groups()
-            if metric == "mean_error_cm":
-                value = _number(run.summary, key)
-                if value < 0:
-                    raise ValueError(f"summary[{key!r}] is {value}, expected >= 0 cm")
-            else:
-                value = _fraction(run.summary, key)
-            metrics[(method, kind, metric)] = value
+            metrics[(method, kind, metric)] = _metric(run.summary, key, metric)
     if not metrics:
         raise ValueError("summary has no '<method>/<pair_kind>/mean_error_cm|acc_2cm|acc_5cm' key")
     return _CorrResult(run, run.config["category"], run.config["ablation"], metrics)
+
+
+def _adapt_result(run: Run) -> _AdaptResult:
+    for key in ADAPT_CONFIG_KEYS:
+        if not isinstance(run.config.get(key), str):
+            raise ValueError(f"config[{key!r}] is {run.config.get(key)!r}, expected a string")
+    keys = [(m, metric) for m in ADAPT_METHODS for metric in CORR_METRICS]
+    keys.append(("oracle", "mean_error_cm"))
+    metrics = {(m, metric): _metric(run.summary, f"{m}/{metric}", metric) for m, metric in keys}
+    shots = run.config.get("shots")
+    return _AdaptResult(
+        run,
+        run.config["task"],
+        run.config["category"],
+        run.config["ablation"],
+        shots if isinstance(shots, int) else None,
+        metrics,
+    )
+
+
+def _metric(summary: dict[str, Any], key: str, metric: str) -> float:
+    """A correspondence metric: an error in cm (>= 0) or a share of queries (0-1)."""
+    if metric != "mean_error_cm":
+        return _fraction(summary, key)
+    value = _number(summary, key)
+    if value < 0:
+        raise ValueError(f"summary[{key!r}] is {value}, expected >= 0 cm")
+    return value
 
 
 def _task_table(task: str, results: list[_TaskResult]) -> str:
@@ -266,20 +306,57 @@ def _correspondence_table(results: list[_CorrResult]) -> str:
     )
 
 
+def _adaptation_table(results: list[_AdaptResult]) -> str:
+    rows = _group(results, lambda r: (r.category, r.task, r.ablation))
+    notes = _Notes()
+    body = []
+    for category, task, ablation in sorted(
+        rows, key=lambda k: (_rank(k[0], CATEGORIES), k[1], _rank(k[2], ABLATION_ORDER[::-1]))
+    ):
+        found = sorted(rows[(category, task, ablation)], key=_newest_first)
+        shown = found[0]
+        label = "ours" if ablation == "full" else f"ours {ablation}"
+        shots = f"{shown.shots}" if shown.shots is not None else EMPTY
+        where = f"{category} {task} {label}"
+        row = [category, task, notes.cell(label, where, [r.run for r in found]), shots]
+        for method in ADAPT_METHODS:
+            for metric in CORR_METRICS:
+                row.append(_corr_value(metric, shown.metrics[(method, metric)]))
+        row.append(_corr_value("mean_error_cm", shown.metrics[("oracle", "mean_error_cm")]))
+        body.append(row)
+    header = ["Category", "Task", "Trained", "Demos"]
+    header += [
+        f"{ADAPT_METHODS[m]} {label}" for m in ADAPT_METHODS for label in CORR_METRICS.values()
+    ]
+    header.append("oracle error (cm)")
+    return _section(
+        "Few-shot adaptation: task points on held-out garments",
+        "Distance on the flat garment from the point chosen for each of the task's functional "
+        "points (the demonstrations' mean feature matched in the held-out cloud) to its true "
+        "place, and the share within 2 cm and 5 cm: the trained checkpoint (w/o FA) and the "
+        "same after `ugm-adapt` (FA). oracle: the nearest observed point the camera sees.",
+        header,
+        body,
+        notes,
+        f"{_count(results)} `ugm-adapt` runs (job_type eval_adapt)",
+        labels=3,
+    )
+
+
 def _corr_row_sort_key(row: tuple[str, str, str | None]) -> tuple:
     category, method, ablation = row
     ablation_rank = _rank(ablation or "full", ("full", *ABLATION_ORDER[:-1]))
     return (_rank(category, CATEGORIES), _rank(method, CORR_METHODS), ablation_rank)
 
 
-def _runs_section(runs, task_results, corr_results, skipped) -> str:
-    other = Counter(
-        r.job_type or "(none)" for r in runs if r.job_type not in ("evaluate", "eval_corr")
-    )
+def _runs_section(runs, task_results, corr_results, adapt_results, skipped) -> str:
+    tabulated = ("evaluate", "eval_corr", "eval_adapt")
+    other = Counter(r.job_type or "(none)" for r in runs if r.job_type not in tabulated)
+    adapted = f", {len(adapt_results)} adaptation evaluations" if adapt_results else ""
     lines = [
         "## Runs",
         "",
-        f"Read {len(runs)} runs: {len(task_results)} task evaluations and "
+        f"Read {len(runs)} runs: {len(task_results)} task evaluations{adapted} and "
         f"{len(corr_results)} correspondence evaluations tabulated"
         + (
             "; not tabulated: "

@@ -3,6 +3,7 @@ simulator settings, the garments of a split, and demonstration sets at their def
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -12,9 +13,12 @@ from ugm.tasks.demos import MAX_SHOTS, DemoSet, draw_demos, record_demos
 from ugm.tasks.initial import InitialOptions
 from ugm.tasks.registry import load_task, task_id
 
+log = logging.getLogger("ugm.tasks")
+
 __all__ = [
     "configured_task",
     "demo_path",
+    "demo_set",
     "episode_seed",
     "garments",
     "initial_options",
@@ -94,6 +98,21 @@ def record_demo_set(
         cache_dir=Path(cfg.paths.data_dir) / "tasks",
         resolution=str(cfg.category.resolution),
     )
+
+
+def demo_set(cfg: DictConfig, task, name: str, *, shots: int = 1) -> DemoSet:
+    """The demonstrations at ``cfg.demo``, or else at the default path for ``shots`` demos,
+    recorded there first (as ``ugm-demo`` does) if missing; checked against the task."""
+    if cfg.get("demo"):
+        demos = DemoSet.load(cfg.demo)
+    else:
+        path = demo_path(cfg, name, shots)
+        if not path.is_file():
+            log.info("no demonstration at %s: recording %d (as ugm-demo does)", path, shots)
+            save_demo_set(record_demo_set(cfg, task, name, shots=shots), path)
+        demos = DemoSet.load(path)
+    demos.check_for(task, cfg.category.name)
+    return demos
 
 
 def save_demo_set(demos: DemoSet, path: Path) -> Path:

@@ -20,7 +20,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from ugm.tasks import configured
 from ugm.tasks._io import write_json
-from ugm.tasks.demos import DemoSet
 from ugm.tasks.initial import InitialOptions, garment_key, make_initial_states
 from ugm.tasks.policies import POLICIES, make_policy
 from ugm.tasks.task import Episodes, Outcome
@@ -290,15 +289,7 @@ def _policy(cfg, task, name: str):
     if cfg.policy == "ours":
         if cfg.get("ckpt") is None:
             raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
-        if cfg.get("demo"):
-            demos = DemoSet.load(cfg.demo)
-        else:
-            path = configured.demo_path(cfg, name)
-            if not path.is_file():
-                log.info("no demonstration at %s: recording one (as ugm-demo does)", path)
-                configured.save_demo_set(configured.record_demo_set(cfg, task, name), path)
-            demos = DemoSet.load(path)
-        demos.check_for(task, cfg.category.name)
+        demos = configured.demo_set(cfg, task, name)
     return make_policy(
         cfg.policy, seed=cfg.seed, ckpt=cfg.get("ckpt"), demos=demos, device=cfg.policy_device
     )

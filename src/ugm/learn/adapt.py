@@ -1,0 +1,211 @@
+"""``ugm-adapt``: few-shot adaptation (FA) of a trained checkpoint to one task, after training.
+
+    ugm-adapt ckpt=outputs/train/tops/<run>/model.ckpt task=fold strategy=thirds category=tops
+    ugm-adapt ckpt=... task=unfold category=tops demo=PATH       # a set from ugm-demo shots=5
+
+The task's demonstrations (``demo=PATH``, or the default 5-shot set, recorded in the simulator
+if missing) drive a short Lightning fit of the checkpoint with the FA phase alone
+(``ugm.learn.phases.FewShotAdaptation``: BatchNorm frozen, a small learning rate). The run
+directory gets the adapted checkpoint ``model.ckpt`` (for ``Descriptor.load`` and
+``ugm-evaluate policy=ours ckpt=...``; its hyper-parameters are the trained ones plus
+``adapted``: task, demo file, settings, source checkpoint), ``metrics.json`` (the task's points
+on held-out garments before and after: ``before/...``, ``after/...``, ``oracle/...``),
+``task_points.png``, the CSV log of the fit and an ``eval_adapt`` offline wandb run for
+``ugm-report``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from ugm._atomic import write_json
+from ugm.learn.learner import CorrespondenceLearner
+
+log = logging.getLogger("ugm.adapt")
+
+__all__ = ["AdaptedLearner", "adapt", "run_adapt"]
+
+METHODS = ("before", "after")
+
+
+class AdaptedLearner(CorrespondenceLearner):
+    """A trained learner being adapted: the checkpoint's hyper-parameters (``trained``) kept
+    as they were, ``adapted`` beside them (the task, the demo file and the FA settings, with
+    the optimiser's ``lr`` and ``weight_decay``)."""
+
+    def __init__(self, *, adapted: dict, **trained) -> None:
+        super().__init__(**trained)
+
+    def configure_optimizers(self):
+        adapted = self.hparams.adapted
+        return torch.optim.Adam(
+            self.parameters(), lr=adapted["lr"], weight_decay=adapted["weight_decay"]
+        )
+
+
+def adapt(
+    descriptor,
+    phase,
+    out: Path,
+    *,
+    adapted: dict,
+    steps: int,
+    batch_size: int,
+    accelerator: str = "cpu",
+    log_every_n_steps: int = 10,
+) -> Path:
+    """Fits ``descriptor``'s network with the FA ``phase`` for ``steps`` batches of
+    ``batch_size`` demo pairs and writes the adapted checkpoint to ``out`` (atomically).
+
+    Args:
+        descriptor: the trained network (``Descriptor.load``), left as it is.
+        phase: a ``FewShotAdaptation`` holding the demonstrations.
+        adapted: what to record in the checkpoint's ``adapted`` hyper-parameter; needs ``lr``
+            and ``weight_decay``.
+    """
+    import lightning as L
+
+    if steps < 1 or batch_size < 1:
+        raise ValueError(f"fa: need steps >= 1 and batch_size >= 1, got {steps}, {batch_size}")
+    learner = AdaptedLearner(adapted=adapted, **descriptor.hparams)
+    learner.model.load_state_dict(descriptor.model.state_dict())
+    loader = torch.utils.data.DataLoader(phase.pairs(length=steps * batch_size), batch_size)
+    trainer = L.Trainer(
+        max_steps=steps,
+        accelerator=accelerator,
+        devices=1,
+        precision="32",
+        callbacks=[phase],
+        logger=[L.pytorch.loggers.CSVLogger(out.parent, name="csv")],
+        default_root_dir=out.parent,
+        limit_val_batches=0,
+        num_sanity_val_steps=0,
+        enable_checkpointing=False,
+        log_every_n_steps=min(log_every_n_steps, steps),
+    )
+    trainer.fit(learner, train_dataloaders=loader)
+    tmp = out.with_name(f".{out.name}.tmp")
+    trainer.save_checkpoint(tmp)
+    os.replace(tmp, out)
+    return out
+
+
+def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[str, float]:
+    """``ugm-adapt``: adapts ``cfg.ckpt`` to the task and measures it; returns the metrics."""
+    from ugm.data.selfplay import SelfPlaySet
+    from ugm.learn.descriptor import Descriptor
+    from ugm.learn.evaluate import log_eval_run
+    from ugm.learn.phases import FewShotAdaptation
+    from ugm.learn.task_points import evaluate_task_points, task_points_picture, task_points_table
+    from ugm.tasks import configured
+    from ugm.tasks.policies import OursPolicy
+
+    device = cfg.device
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    trained = Descriptor.load(cfg.ckpt)  # FileNotFoundError / ValueError name it
+    category = cfg.category.name
+    if trained.category != category:
+        raise ValueError(f"ckpt {cfg.ckpt} was trained on {trained.category!r}, not {category!r}")
+    if "adapted" in trained.hparams:
+        was = trained.hparams["adapted"]
+        raise ValueError(
+            f"ckpt {cfg.ckpt} is already adapted (to {was['task']!r}): adapt the trained "
+            f"checkpoint it came from, {was['from']}"
+        )
+    data_dir = Path(cfg.eval_data or trained.hparams.get("data") or "")
+    split = data_dir / cfg.split
+    shard_paths = sorted(split.glob("*.npz"))
+    if not shard_paths:
+        raise FileNotFoundError(f"no {cfg.split} shards at {split} (set eval_data=<self-play dir>)")
+    task, name = configured.configured_task(cfg)
+    demos = configured.demo_set(cfg, task, name, shots=int(cfg.shots))
+    demo_file = str(cfg.demo or configured.demo_path(cfg, name, int(cfg.shots)))
+    settings = OmegaConf.to_container(cfg.fa, resolve=True)
+    steps, batch_size = settings.pop("steps"), settings.pop("batch_size")
+    lr, weight_decay = settings.pop("lr"), settings.pop("weight_decay")
+    phase = FewShotAdaptation(demos=demos, seed=cfg.seed, **settings)
+    adapted = {
+        "task": name,
+        "category": category,
+        "demo": demo_file,
+        "shots": len(demos.demos),
+        "from": str(cfg.ckpt),
+        "steps": steps,
+        "batch_size": batch_size,
+        "lr": lr,
+        "weight_decay": weight_decay,
+        "seed": cfg.seed,
+        **settings,
+    }
+    log.info("adapting %s to %s with %d demos (%s)", cfg.ckpt, name, len(demos.demos), demo_file)
+    model_path = adapt(
+        trained,
+        phase,
+        run_dir / "model.ckpt",
+        adapted=adapted,
+        steps=steps,
+        batch_size=batch_size,
+        accelerator="gpu" if device.startswith("cuda") else "cpu",
+    )
+    policies = {
+        "before": OursPolicy(cfg.ckpt, demos, device=device),
+        "after": OursPolicy(model_path, demos, device=device),
+    }
+    shards = SelfPlaySet(data_dir, {cfg.split: shard_paths}).load(cfg.split)
+    stages = task.stages(category)
+    metrics, records = evaluate_task_points(policies, stages, shards, progress=progress)
+    write_json(run_dir / "metrics.json", metrics)
+    task_points_picture(records, stages, run_dir / "task_points.png", methods=METHODS)
+    config = {
+        "category": category,
+        "task": name,
+        "ckpt": str(model_path),
+        "trained_ckpt": str(cfg.ckpt),
+        "demo": demo_file,
+        "shots": len(demos.demos),
+        "ablation": trained.hparams.get("ablation", "full"),
+        "split": cfg.split,
+        "adapted": adapted,
+    }
+    if cfg.wandb_mode != "disabled":
+        log_eval_run(
+            metrics, directory=run_dir, config=config, mode=cfg.wandb_mode, job_type="eval_adapt"
+        )
+    log.info(
+        "%s points on %d held-out %s states (%d queries), before and after adaptation:\n%s",
+        name,
+        len(records),
+        cfg.split,
+        metrics["queries"],
+        task_points_table(metrics, stages, (*METHODS, "oracle")),
+    )
+    return metrics
+
+
+def main() -> None:
+    import hydra
+
+    import ugm.tasks.cli  # noqa: F401  (the run directory's ugm_task_id resolver)
+    from ugm.data.generate import CONF_DIR
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="adapt", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
+        try:
+            run_adapt(cfg, run_dir)
+        except ValueError as err:
+            log.error("%s", err)
+            raise SystemExit(2) from err
+        print(f"wrote {run_dir / 'model.ckpt'} and {run_dir / 'metrics.json'}")
+
+    _main()
+
+
+if __name__ == "__main__":
+    main()
