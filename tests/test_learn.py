@@ -97,7 +97,7 @@ def test_checkpoint_is_plain_data_and_loads(smoke_run, smoke_shards):
     _, _, run_dir, out = smoke_run
     ckpt = torch.load(out["ckpt"], map_location="cpu", weights_only=True)
     assert ckpt["hyper_parameters"]["category"] == "tops"
-    assert ckpt["hyper_parameters"]["phases"] == ["cd", "co", "c2f", "fa"]
+    assert ckpt["hyper_parameters"]["phases"] == ["cd", "co", "c2f"]  # FA follows: ugm-adapt
     d = Descriptor.load(out["ckpt"])
     shard = smoke_shards.load("test")[0]
     features = d.features(shard.points[1])

@@ -89,6 +89,21 @@ RUNS = {
         "summary": {"success_rate": 0.84, "success_ci_low": 0.7, "success_ci_high": 0.9},
     },
     "corr_full": _corr("tops", "full", ("ours", "untrained", "geometric")),
+    "adapt_fold": {  # ugm-adapt: the task's points before (w/o FA) and after (FA)
+        "job_type": "eval_adapt",
+        "config": {"category": "tops", "task": "fold.thirds", "ablation": "full", "shots": 5},
+        "history": [],
+        "summary": {
+            "before/mean_error_cm": 6.5,
+            "before/acc_2cm": 0.25,
+            "before/acc_5cm": 0.5,
+            "after/mean_error_cm": 3.25,
+            "after/acc_2cm": 0.5,
+            "after/acc_5cm": 0.75,
+            "oracle/mean_error_cm": 0.5,
+            "queries": 64,
+        },
+    },
     "corr_wo_c2f": _corr("tops", "w/o C2F", ("ours", "untrained")),
     "crashed": {  # an evaluation that never wrote its success rate
         "job_type": "evaluate",
@@ -171,7 +186,7 @@ def _table(markdown, *, label_columns=1):
 
 def test_tables_hold_the_logged_numbers(runs):
     tables = build_tables(list(runs.values()))
-    assert list(tables) == ["unfold", "fold", "ablation", "correspondence", "runs"]
+    assert list(tables) == ["unfold", "fold", "ablation", "correspondence", "adaptation", "runs"]
 
     header, rows = _table(tables["unfold"])
     assert header[:4] == ["Policy", "RAND tops", "RAND dress", "RAND trousers"]
@@ -207,7 +222,17 @@ def test_tables_hold_the_logged_numbers(runs):
     assert f"the newest, {runs['corr_wo_c2f'].run_id}" in tables["correspondence"]
     assert "Source: 2 `ugm-eval-corr` runs" in tables["correspondence"]
 
-    assert "Read 8 runs: 5 task evaluations and 2 correspondence" in tables["runs"]
+    header, rows = _table(tables["adaptation"], label_columns=3)
+    assert header[3:6] == ["Demos", "w/o FA error (cm)", "w/o FA acc@2cm"]
+    assert header[7:] == ["FA error (cm)", "FA acc@2cm", "FA acc@5cm", "oracle error (cm)"]
+    assert rows == {
+        "tops fold.thirds ours": ["5", "6.50", "25%", "50%", "3.25", "50%", "75%", "0.50"]
+    }
+    assert "Source: 1 `ugm-adapt` runs" in tables["adaptation"]
+
+    assert "Read 9 runs: 5 task evaluations, 1 adaptation evaluations and 2 correspondence" in (
+        tables["runs"]
+    )
     crashed = runs["crashed"].run_id
     assert f"{crashed}" in tables["runs"] and "summary has no 'success_rate'" in tables["runs"]
 
@@ -241,8 +266,9 @@ def test_cli_writes_the_report(runs_dir, tmp_path, capsys):
     out = tmp_path / "report" / "tables.md"
     assert main(["--runs", str(runs_dir), "--out", str(out)]) == 0
     text = out.read_text()
-    assert text.startswith("# ugm results") and "From 8 offline wandb runs" in text
+    assert text.startswith("# ugm results") and "From 9 offline wandb runs" in text
     assert "## unfold: success rate (%)" in text and "## Correspondence quality" in text
+    assert "## Few-shot adaptation: task points on held-out garments" in text
 
     with pytest.raises(SystemExit):
         main(["--runs", str(tmp_path / "missing")])

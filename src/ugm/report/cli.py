@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="ugm-report",
         description="Write Markdown tables shaped like the paper's Tables 1-4 from offline "
-        "wandb runs (ugm-evaluate and ugm-eval-corr runs).",
+        "wandb runs (ugm-evaluate, ugm-eval-corr and ugm-adapt runs).",
     )
     parser.add_argument(
         "--runs",

@@ -1,0 +1,160 @@
+"""Few-shot adaptation after training: functional pairs, what the FA fit changes (and what it
+leaves), and ``ugm-adapt`` end to end on the smoke checkpoint with demos the simulator made."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from ugm.data.functional import FUNCTIONAL, FunctionalPairs
+from ugm.data.pairs import traced_points, view
+from ugm.learn import Descriptor, FewShotAdaptation
+from ugm.learn.adapt import adapt
+from ugm.tasks import DemoSet
+from ugm.tasks.demos import Demo, DemoStage
+
+KEYPOINTS = ("left_shoulder", "right_shoulder", "left_hem_corner", "right_hem_corner")
+
+
+def demo_set(shards, state: int = 1) -> DemoSet:
+    """One stage, the four corner keypoints, on each shard's self-play ``state``: the demos a
+    person would click on those observations (hidden keypoints get a large error)."""
+    demos = []
+    for shard in shards:
+        v = view(shard, state, shard.points.shape[1], np.random.default_rng(0))
+        vertices = np.array([shard.garment.keypoints[n] for n in KEYPOINTS])
+        found = traced_points(v, vertices)
+        stage = DemoStage(
+            "step1",
+            KEYPOINTS,
+            v.points,
+            v.vertex_ids.astype(np.int64),
+            np.where(found >= 0, found, 0),
+            np.where(found >= 0, 0.0, 1.0).astype(np.float32),
+        )
+        demos.append(Demo(int(shard.garment.seed), "RAND", [stage]))
+    return DemoSet("fold.test", "tops", "tiny", demos)
+
+
+def test_functional_pairs_pair_point_for_point_and_keep_negatives_away():
+    rng = np.random.default_rng(0)
+    clouds = [[(rng.random((300, 3), dtype=np.float32) * 0.3, np.array([5, 17, -1]))]]
+    clouds.append([(rng.random((400, 3), dtype=np.float32) * 0.3, np.array([9, 2, 40]))])
+    pairs = FunctionalPairs(clouds, negatives=20, exclusion_radius=0.05, points=200, length=8)
+    assert pairs.points == 200 and len(pairs) == 8
+    for i in range(len(pairs)):
+        item = pairs[i]
+        assert item["kind"] == FUNCTIONAL and item["points_a"].shape == (200, 3)
+        assert item["positive_valid"].tolist() == [True, True, False]  # -1: left out
+        (a, ia), (b, ib) = (clouds[0][0], clouds[1][0])
+        if not np.allclose(item["points_a"][item["positive_a"][:2]], a[ia[:2]]):
+            (a, ia), (b, ib) = (b, ib), (a, ia)  # the pair came the other way round
+        np.testing.assert_array_equal(item["points_a"][item["positive_a"][:2]], a[ia[:2]])
+        np.testing.assert_array_equal(item["points_b"][item["positive_b"][:2]], b[ib[:2]])
+        for p in range(2):
+            positive = item["points_b"][item["positive_b"][p]]
+            negatives = item["points_b"][item["negative_b"][p]]
+            assert (np.linalg.norm(negatives - positive, axis=1) > 0.05).all()
+    assert pairs[3]["negative_b"].tolist() == pairs[3]["negative_b"].tolist()  # item i is fixed
+    with pytest.raises(ValueError, match="at least two"):
+        FunctionalPairs(clouds[:1])
+    with pytest.raises(ValueError, match="points=500"):
+        FunctionalPairs(clouds, points=500)
+    with pytest.raises(ValueError, match="no stage"):
+        FunctionalPairs([[(a, np.array([-1, -1, -1]))], [(b, np.array([1, 2, 3]))]])
+
+
+@pytest.fixture(scope="module")
+def adapted(smoke_run, smoke_shards, tmp_path_factory):
+    """The smoke checkpoint adapted for a few steps to demos on the three training garments."""
+    ckpt = smoke_run[3]["ckpt"]
+    demos = demo_set(smoke_shards.load("train"))
+    phase = FewShotAdaptation(demos=demos, negatives=32, points=1024)
+    out = tmp_path_factory.mktemp("adapt") / "model.ckpt"
+    record = {"task": "fold.test", "lr": 1e-3, "weight_decay": 0.0, "from": ckpt}
+    adapt(Descriptor.load(ckpt), phase, out, adapted=record, steps=8, batch_size=2)
+    return Descriptor.load(ckpt), Descriptor.load(out), demos, out
+
+
+def _agreement(descriptor, demos) -> float:
+    """Mean cosine similarity of each demonstrated point to the same point of the other demos."""
+    feats = [descriptor.features(d.stages[0].points)[d.stages[0].indices] for d in demos.demos]
+    seen = [d.stages[0].errors == 0 for d in demos.demos]
+    sims = [
+        (fa * fb).sum(-1)[sa & sb]
+        for i, (fa, sa) in enumerate(zip(feats, seen, strict=True))
+        for fb, sb in list(zip(feats, seen, strict=True))[i + 1 :]
+    ]
+    return float(np.concatenate(sims).mean())
+
+
+def test_fa_changes_only_what_it_should(adapted):
+    trained, tuned, demos, path = adapted
+    before, after = trained.model.state_dict(), tuned.model.state_dict()
+    assert before.keys() == after.keys()
+    stats = [k for k in before if k.endswith(("running_mean", "running_var", "num_batches_tracked"))]
+    assert stats and all(torch.equal(before[k], after[k]) for k in stats)  # BatchNorm frozen
+    weights = [k for k in before if k not in stats]
+    assert any(not torch.equal(before[k], after[k]) for k in weights)
+    # the demos' functional points now agree more across garments
+    assert _agreement(tuned, demos) > _agreement(trained, demos) + 0.01
+    # every trained hyper-parameter kept, the adaptation recorded beside them
+    assert {k: v for k, v in tuned.hparams.items() if k != "adapted"} == trained.hparams
+    assert tuned.hparams["adapted"]["task"] == "fold.test"
+    assert torch.load(path, weights_only=True)["global_step"] == 8
+
+
+def test_fa_needs_a_few_demos_and_is_no_training_phase(smoke_shards):
+    from conftest import compose_train
+    from ugm.train import build_phases
+
+    one = demo_set(smoke_shards.load("train")[:1])
+    with pytest.raises(ValueError, match="2 to 5 demonstrations"):
+        FewShotAdaptation(demos=one)
+    with pytest.raises(ValueError, match="ugm-adapt"):
+        build_phases(compose_train("+phase.fa={demos: 5}"))
+
+
+def test_ugm_adapt_end_to_end(smoke_run, adapted, tmp_path):
+    """``ugm-adapt`` on the smoke checkpoint: two fold demos recorded in the simulator, a short
+    fit, the task's points on the held-out garments before and after, the report's table."""
+    root, cfg, _, out = smoke_run
+    env = {**os.environ, "WANDB_SILENT": "true"}
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "ugm.learn.adapt", "experiment=smoke", f"paths.root_dir={root}",
+           f"paths.data_dir={cfg.paths.data_dir}", f"ckpt={out['ckpt']}", "task=fold",
+           "strategy=left-right", "shots=2", "observe_points=1500", "fa.steps=4",
+           "fa.batch_size=2", "fa.negatives=32", "device=cpu", f"hydra.run.dir={run_dir}"]  # fmt: skip
+    done = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    tuned = Descriptor.load(run_dir / "model.ckpt")
+    record = tuned.hparams["adapted"]
+    assert record["task"] == "fold.left-right" and record["shots"] == 2
+    assert record["demo"].endswith("2shot.npz") and os.path.isfile(record["demo"])
+    assert tuned.hparams["phases"] == ["cd", "co", "c2f"] and tuned.hparams["ablation"] == "full"
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["queries"] == 2 * 2 * 4  # 2 test garments x 2 states x 4 points
+    for method in ("before", "after", "oracle"):
+        assert 0 <= metrics[f"{method}/acc_2cm"] <= metrics[f"{method}/acc_5cm"] <= 1
+        assert metrics[f"{method}/step1/pick0/mean_error_cm"] >= 0
+    assert metrics["oracle/mean_error_cm"] <= metrics["before/mean_error_cm"]
+    assert (run_dir / "task_points.png").stat().st_size > 10_000
+    assert "fold.left-right points on 4 held-out test states" in done.stdout + done.stderr
+
+    from ugm.report import build_tables, find_runs, read_run
+
+    (run,) = [read_run(p) for p in find_runs(run_dir)]
+    assert run.job_type == "eval_adapt" and run.config["task"] == "fold.left-right"
+    table = build_tables([run])["adaptation"]
+    assert f"| tops | fold.left-right | ours | 2 | {metrics['before/mean_error_cm']:.2f} |" in table
+
+    # an adapted checkpoint is not adapted again; the error names where it came from
+    again = [*cmd[:6], f"ckpt={adapted[3]}", *cmd[7:-1], f"hydra.run.dir={tmp_path / 'again'}"]
+    done = subprocess.run(again, env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 2 and "already adapted" in done.stderr
