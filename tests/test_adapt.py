@@ -16,6 +16,8 @@ from ugm.data.functional import FUNCTIONAL, FunctionalPairs
 from ugm.data.pairs import traced_points, view
 from ugm.learn import Descriptor, FewShotAdaptation
 from ugm.learn.adapt import adapt
+from ugm.learn.losses import info_nce
+from ugm.learn.phases import gather_points
 from ugm.tasks import DemoSet
 from ugm.tasks.demos import Demo, DemoStage
 
@@ -70,40 +72,71 @@ def test_functional_pairs_pair_point_for_point_and_keep_negatives_away():
         FunctionalPairs([[(a, np.array([-1, -1, -1]))], [(b, np.array([1, 2, 3]))]])
 
 
+def calibrated(descriptor, shards):
+    """The descriptor with each BatchNorm's running statistics set to those of its input over
+    every state of ``shards`` (one pass, in eval mode). The smoke run's come from a dozen steps,
+    far from converged, and give every point nearly one feature in eval mode; a longer
+    training's would not."""
+
+    def set_stats(bn, inputs):
+        bn.running_mean.copy_(inputs[0].mean(0))
+        bn.running_var.copy_(inputs[0].var(0))
+
+    norms = [m for m in descriptor.model.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    hooks = [m.register_forward_pre_hook(set_stats) for m in norms]
+    clouds = np.stack([s.points[k] for s in shards for k in range(s.num_states)])
+    with torch.no_grad():
+        descriptor.model(torch.as_tensor(clouds))
+    for hook in hooks:
+        hook.remove()
+    return descriptor
+
+
 @pytest.fixture(scope="module")
 def adapted(smoke_run, smoke_shards, tmp_path_factory):
-    """The smoke checkpoint adapted for a few steps to demos on the three training garments."""
+    """The smoke checkpoint (BatchNorm calibrated) adapted for a few steps to corner-keypoint
+    demos on the three training garments."""
     ckpt = smoke_run[3]["ckpt"]
+    trained = calibrated(Descriptor.load(ckpt), smoke_shards.load("train"))
     demos = demo_set(smoke_shards.load("train"))
-    phase = FewShotAdaptation(demos=demos, negatives=32, points=1024)
+    phase = FewShotAdaptation(demos=demos, negatives=32, points=512)
     out = tmp_path_factory.mktemp("adapt") / "model.ckpt"
-    record = {"task": "fold.test", "lr": 1e-3, "weight_decay": 0.0, "from": ckpt}
-    adapt(Descriptor.load(ckpt), phase, out, adapted=record, steps=8, batch_size=2)
-    return Descriptor.load(ckpt), Descriptor.load(out), demos, out
+    record = {"task": "fold.test", "lr": 1e-4, "weight_decay": 0.0, "from": ckpt}
+    adapt(trained, phase, out, adapted=record, steps=8, batch_size=2)
+    return trained, Descriptor.load(out), phase, out
 
 
-def _agreement(descriptor, demos) -> float:
-    """Mean cosine similarity of each demonstrated point to the same point of the other demos."""
-    feats = [descriptor.features(d.stages[0].points)[d.stages[0].indices] for d in demos.demos]
-    seen = [d.stages[0].errors == 0 for d in demos.demos]
-    sims = [
-        (fa * fb).sum(-1)[sa & sb]
-        for i, (fa, sa) in enumerate(zip(feats, seen, strict=True))
-        for fb, sb in list(zip(feats, seen, strict=True))[i + 1 :]
-    ]
-    return float(np.concatenate(sims).mean())
+def _fa_terms(descriptor, phase) -> tuple[float, float]:
+    """The FA loss on 16 fixed demo pairs, and the mean cosine similarity of their positives."""
+    pairs = phase.pairs(length=16)
+    batch = torch.utils.data.default_collate([pairs[i] for i in range(len(pairs))])
+    with torch.no_grad():
+        clouds = torch.cat([batch["points_a"], batch["points_b"]])
+        features_a, features_b = descriptor.model(clouds).chunk(2)
+        rows = batch["positive_valid"]
+        query = gather_points(features_a, batch["positive_a"])[rows]
+        positive = gather_points(features_b, batch["positive_b"])[rows]
+        negative = gather_points(features_b, batch["negative_b"])[rows]
+        loss = info_nce(query, positive, negative, temperature=0.1)
+    return float(loss), float((query * positive).sum(-1).mean())
 
 
-def test_fa_changes_only_what_it_should(adapted):
-    trained, tuned, demos, path = adapted
+def test_fa_changes_only_what_it_should(adapted, smoke_run):
+    trained, tuned, phase, path = adapted
     before, after = trained.model.state_dict(), tuned.model.state_dict()
     assert before.keys() == after.keys()
-    stats = [k for k in before if k.endswith(("running_mean", "running_var", "num_batches_tracked"))]
+    stats = [
+        k for k in before if k.endswith(("running_mean", "running_var", "num_batches_tracked"))
+    ]
     assert stats and all(torch.equal(before[k], after[k]) for k in stats)  # BatchNorm frozen
     weights = [k for k in before if k not in stats]
     assert any(not torch.equal(before[k], after[k]) for k in weights)
-    # the demos' functional points now agree more across garments
-    assert _agreement(tuned, demos) > _agreement(trained, demos) + 0.01
+    # the demos' functional points now agree across garments: the FA term falls, positives align
+    (loss_before, similarity_before), (loss_after, similarity_after) = (
+        _fa_terms(trained, phase),
+        _fa_terms(tuned, phase),
+    )
+    assert loss_after < 0.8 * loss_before and similarity_after > similarity_before
     # every trained hyper-parameter kept, the adaptation recorded beside them
     assert {k: v for k, v in tuned.hparams.items() if k != "adapted"} == trained.hparams
     assert tuned.hparams["adapted"]["task"] == "fold.test"

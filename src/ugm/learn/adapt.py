@@ -95,6 +95,20 @@ def adapt(
     return out
 
 
+def _warn_if_constant(descriptor, points, ckpt) -> None:
+    """Warns when the network gives (nearly) one feature to every point of a demo cloud: with
+    BatchNorm frozen, a few demos cannot undo that (the cure is more training)."""
+    features = descriptor.features(points[:: max(1, len(points) // 500)])  # (<= ~500, D)
+    similarity = float((features @ features.T).mean())
+    if similarity > 0.99:
+        log.warning(
+            "%s gives nearly one feature to every point of a demo cloud (mean cosine similarity "
+            "%.4f): its BatchNorm statistics or training are too short for adaptation to help",
+            ckpt,
+            similarity,
+        )
+
+
 def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[str, float]:
     """``ugm-adapt``: adapts ``cfg.ckpt`` to the task and measures it; returns the metrics."""
     from ugm.data.selfplay import SelfPlaySet
@@ -126,6 +140,7 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
     task, name = configured.configured_task(cfg)
     demos = configured.demo_set(cfg, task, name, shots=int(cfg.shots))
     demo_file = str(cfg.demo or configured.demo_path(cfg, name, int(cfg.shots)))
+    _warn_if_constant(trained, demos.demos[0].stages[0].points, cfg.ckpt)
     settings = OmegaConf.to_container(cfg.fa, resolve=True)
     steps, batch_size = settings.pop("steps"), settings.pop("batch_size")
     lr, weight_decay = settings.pop("lr"), settings.pop("weight_decay")

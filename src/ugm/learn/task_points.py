@@ -127,7 +127,8 @@ def task_points_picture(
         for n, c in zip(names, colours, strict=True)
     ]
     fig.legend(handles=handles, loc="lower center", ncol=min(len(names), 6), fontsize=7)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.suptitle("dot: chosen point; ring: its true place (the nearest point seen)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.97))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
