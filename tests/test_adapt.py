@@ -107,7 +107,8 @@ def adapted(smoke_run, smoke_shards, tmp_path_factory):
 
 
 def _fa_terms(descriptor, phase) -> tuple[float, float]:
-    """The FA loss on 16 fixed demo pairs, and the mean cosine similarity of their positives."""
+    """The FA loss on 16 fixed demo pairs, and by how much (cosine similarity) a functional
+    point is nearer its positive than its negatives, on average."""
     pairs = phase.pairs(length=16)
     batch = torch.utils.data.default_collate([pairs[i] for i in range(len(pairs))])
     with torch.no_grad():
@@ -118,7 +119,8 @@ def _fa_terms(descriptor, phase) -> tuple[float, float]:
         positive = gather_points(features_b, batch["positive_b"])[rows]
         negative = gather_points(features_b, batch["negative_b"])[rows]
         loss = info_nce(query, positive, negative, temperature=0.1)
-    return float(loss), float((query * positive).sum(-1).mean())
+        margin = (query * positive).sum(-1) - torch.einsum("qd,qmd->qm", query, negative).mean(-1)
+    return float(loss), float(margin.mean())
 
 
 def test_fa_changes_only_what_it_should(adapted, smoke_run):
@@ -131,12 +133,13 @@ def test_fa_changes_only_what_it_should(adapted, smoke_run):
     assert stats and all(torch.equal(before[k], after[k]) for k in stats)  # BatchNorm frozen
     weights = [k for k in before if k not in stats]
     assert any(not torch.equal(before[k], after[k]) for k in weights)
-    # the demos' functional points now agree across garments: the FA term falls, positives align
-    (loss_before, similarity_before), (loss_after, similarity_after) = (
+    # the demos' functional points now agree across garments: the FA term falls, and each is
+    # nearer the same point of another demo than that demo's other points by more
+    (loss_before, margin_before), (loss_after, margin_after) = (
         _fa_terms(trained, phase),
         _fa_terms(tuned, phase),
     )
-    assert loss_after < 0.8 * loss_before and similarity_after > similarity_before
+    assert loss_after < 0.8 * loss_before and margin_after > margin_before + 0.05
     # every trained hyper-parameter kept, the adaptation recorded beside them
     assert {k: v for k, v in tuned.hparams.items() if k != "adapted"} == trained.hparams
     assert tuned.hparams["adapted"]["task"] == "fold.test"

@@ -214,7 +214,7 @@ def main() -> None:
         run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
         try:
             run_adapt(cfg, run_dir)
-        except ValueError as err:
+        except (ValueError, FileNotFoundError) as err:
             log.error("%s", err)
             raise SystemExit(2) from err
         print(f"wrote {run_dir / 'model.ckpt'} and {run_dir / 'metrics.json'}")
