@@ -230,9 +230,8 @@ def test_tables_hold_the_logged_numbers(runs):
     }
     assert "Source: 1 `ugm-adapt` runs" in tables["adaptation"]
 
-    assert "Read 9 runs: 5 task evaluations, 1 adaptation evaluations and 2 correspondence" in (
-        tables["runs"]
-    )
+    read = "Read 9 runs: 5 task evaluations, 1 adaptation evaluations and 2 correspondence"
+    assert read in tables["runs"]
     crashed = runs["crashed"].run_id
     assert f"{crashed}" in tables["runs"] and "summary has no 'success_rate'" in tables["runs"]
 
