@@ -19,7 +19,7 @@ import torch
 from ugm.data.pairs import DEFORM, OBJECT
 from ugm.models import normalize_cloud
 
-OBJECT_DENSE = 2  # not a pair kind: dense queries drawn from the cross-object pairs
+OBJECT_DENSE = 3  # not a pair kind (FUNCTIONAL is 2): dense queries from cross-object pairs
 KIND_NAMES = {DEFORM: "deform", OBJECT: "object", OBJECT_DENSE: "object_dense"}
 SUMMARY_KINDS = (DEFORM, OBJECT)  # what "all" averages over (each query counted once)
 DENSE_TEMPLATE_TOLERANCE = 0.03  # template units (~1 cm): a dense query's place is seen in b

@@ -100,16 +100,16 @@ def record_demo_set(
     )
 
 
-def demo_set(cfg: DictConfig, task, name: str) -> DemoSet:
-    """The demonstrations ``cfg.demo`` names, or those at :func:`demo_path`, recorded there
-    first (as ``ugm-demo`` does) when missing; checked against the task and category."""
+def demo_set(cfg: DictConfig, task, name: str, *, shots: int = 1) -> DemoSet:
+    """The demonstrations at ``cfg.demo``, or else at the default path for ``shots`` demos,
+    recorded there first (as ``ugm-demo`` does) if missing; checked against the task."""
     if cfg.get("demo"):
         demos = DemoSet.load(cfg.demo)
     else:
-        path = demo_path(cfg, name)
+        path = demo_path(cfg, name, shots)
         if not path.is_file():
-            log.info("no demonstration at %s: recording one (as ugm-demo does)", path)
-            save_demo_set(record_demo_set(cfg, task, name), path)
+            log.info("no demonstration at %s: recording %d (as ugm-demo does)", path, shots)
+            save_demo_set(record_demo_set(cfg, task, name, shots=shots), path)
         demos = DemoSet.load(path)
     demos.check_for(task, cfg.category.name)
     return demos

@@ -1,0 +1,202 @@
+"""Few-shot adaptation after training: functional pairs, what the FA fit changes (and what it
+leaves), and ``ugm-adapt`` end to end on the smoke checkpoint with demos the simulator made."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from ugm.data.functional import FUNCTIONAL, FunctionalPairs
+from ugm.data.pairs import traced_points, view
+from ugm.learn import Descriptor, FewShotAdaptation
+from ugm.learn.adapt import adapt
+from ugm.learn.losses import info_nce
+from ugm.learn.phases import gather_points
+from ugm.tasks import DemoSet
+from ugm.tasks.demos import Demo, DemoStage
+
+KEYPOINTS = ("left_shoulder", "right_shoulder", "left_hem_corner", "right_hem_corner")
+
+
+def demo_set(shards, state: int = 1) -> DemoSet:
+    """One stage, the four corner keypoints, on each shard's self-play ``state``: the demos a
+    person would click on those observations (hidden keypoints get a large error)."""
+    demos = []
+    for shard in shards:
+        v = view(shard, state, shard.points.shape[1], np.random.default_rng(0))
+        vertices = np.array([shard.garment.keypoints[n] for n in KEYPOINTS])
+        found = traced_points(v, vertices)
+        stage = DemoStage(
+            "step1",
+            KEYPOINTS,
+            v.points,
+            v.vertex_ids.astype(np.int64),
+            np.where(found >= 0, found, 0),
+            np.where(found >= 0, 0.0, 1.0).astype(np.float32),
+        )
+        demos.append(Demo(int(shard.garment.seed), "RAND", [stage]))
+    return DemoSet("fold.test", "tops", "tiny", demos)
+
+
+def test_functional_pairs_pair_point_for_point_and_keep_negatives_away():
+    rng = np.random.default_rng(0)
+    clouds = [[(rng.random((300, 3), dtype=np.float32) * 0.3, np.array([5, 17, -1]))]]
+    clouds.append([(rng.random((400, 3), dtype=np.float32) * 0.3, np.array([9, 2, 40]))])
+    pairs = FunctionalPairs(clouds, negatives=20, exclusion_radius=0.05, points=200, length=8)
+    assert pairs.points == 200 and len(pairs) == 8
+    for i in range(len(pairs)):
+        item = pairs[i]
+        assert item["kind"] == FUNCTIONAL and item["points_a"].shape == (200, 3)
+        assert item["positive_valid"].tolist() == [True, True, False]  # -1: left out
+        (a, ia), (b, ib) = (clouds[0][0], clouds[1][0])
+        if not np.allclose(item["points_a"][item["positive_a"][:2]], a[ia[:2]]):
+            (a, ia), (b, ib) = (b, ib), (a, ia)  # the pair came the other way round
+        np.testing.assert_array_equal(item["points_a"][item["positive_a"][:2]], a[ia[:2]])
+        np.testing.assert_array_equal(item["points_b"][item["positive_b"][:2]], b[ib[:2]])
+        for p in range(2):
+            positive = item["points_b"][item["positive_b"][p]]
+            negatives = item["points_b"][item["negative_b"][p]]
+            assert (np.linalg.norm(negatives - positive, axis=1) > 0.05).all()
+    assert pairs[3]["negative_b"].tolist() == pairs[3]["negative_b"].tolist()  # item i is fixed
+    with pytest.raises(ValueError, match="at least two"):
+        FunctionalPairs(clouds[:1])
+    with pytest.raises(ValueError, match="points=500"):
+        FunctionalPairs(clouds, points=500)
+    with pytest.raises(ValueError, match="no stage"):
+        FunctionalPairs([[(a, np.array([-1, -1, -1]))], [(b, np.array([1, 2, 3]))]])
+
+
+def calibrated(descriptor, shards):
+    """The descriptor with each BatchNorm's running statistics set to those of its input over
+    every state of ``shards`` (one pass, in eval mode). The smoke run's come from a dozen steps,
+    far from converged, and give every point nearly one feature in eval mode; a longer
+    training's would not."""
+
+    def set_stats(bn, inputs):
+        bn.running_mean.copy_(inputs[0].mean(0))
+        bn.running_var.copy_(inputs[0].var(0))
+
+    norms = [m for m in descriptor.model.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    hooks = [m.register_forward_pre_hook(set_stats) for m in norms]
+    clouds = np.stack([s.points[k] for s in shards for k in range(s.num_states)])
+    with torch.no_grad():
+        descriptor.model(torch.as_tensor(clouds))
+    for hook in hooks:
+        hook.remove()
+    return descriptor
+
+
+@pytest.fixture(scope="module")
+def adapted(smoke_run, smoke_shards, tmp_path_factory):
+    """The smoke checkpoint (BatchNorm calibrated) adapted for a few steps to corner-keypoint
+    demos on the three training garments."""
+    ckpt = smoke_run[3]["ckpt"]
+    trained = calibrated(Descriptor.load(ckpt), smoke_shards.load("train"))
+    demos = demo_set(smoke_shards.load("train"))
+    phase = FewShotAdaptation(demos=demos, negatives=32, points=512)
+    out = tmp_path_factory.mktemp("adapt") / "model.ckpt"
+    record = {"task": "fold.test", "lr": 1e-4, "weight_decay": 0.0, "from": ckpt}
+    adapt(trained, phase, out, adapted=record, steps=8, batch_size=2)
+    return trained, Descriptor.load(out), phase, out
+
+
+def _fa_terms(descriptor, phase) -> tuple[float, float]:
+    """The FA loss on 16 fixed demo pairs, and by how much (cosine similarity) a functional
+    point is nearer its positive than its negatives, on average."""
+    pairs = phase.pairs(length=16)
+    batch = torch.utils.data.default_collate([pairs[i] for i in range(len(pairs))])
+    with torch.no_grad():
+        clouds = torch.cat([batch["points_a"], batch["points_b"]])
+        features_a, features_b = descriptor.model(clouds).chunk(2)
+        rows = batch["positive_valid"]
+        query = gather_points(features_a, batch["positive_a"])[rows]
+        positive = gather_points(features_b, batch["positive_b"])[rows]
+        negative = gather_points(features_b, batch["negative_b"])[rows]
+        loss = info_nce(query, positive, negative, temperature=0.1)
+        margin = (query * positive).sum(-1) - torch.einsum("qd,qmd->qm", query, negative).mean(-1)
+    return float(loss), float(margin.mean())
+
+
+def test_fa_changes_only_what_it_should(adapted, smoke_run):
+    trained, tuned, phase, path = adapted
+    before, after = trained.model.state_dict(), tuned.model.state_dict()
+    assert before.keys() == after.keys()
+    stats = [
+        k for k in before if k.endswith(("running_mean", "running_var", "num_batches_tracked"))
+    ]
+    assert stats and all(torch.equal(before[k], after[k]) for k in stats)  # BatchNorm frozen
+    weights = [k for k in before if k not in stats]
+    assert any(not torch.equal(before[k], after[k]) for k in weights)
+    # the demos' functional points now agree across garments: the FA term falls, and each is
+    # nearer the same point of another demo than that demo's other points by more
+    (loss_before, margin_before), (loss_after, margin_after) = (
+        _fa_terms(trained, phase),
+        _fa_terms(tuned, phase),
+    )
+    assert loss_after < 0.8 * loss_before and margin_after > margin_before + 0.05
+    # every trained hyper-parameter kept, the adaptation recorded beside them
+    assert {k: v for k, v in tuned.hparams.items() if k != "adapted"} == trained.hparams
+    assert tuned.hparams["adapted"]["task"] == "fold.test"
+    assert torch.load(path, weights_only=True)["global_step"] == 8
+
+
+def test_fa_needs_a_few_demos_and_is_no_training_phase(smoke_shards):
+    from conftest import compose_train
+    from ugm.train import build_phases
+
+    one = demo_set(smoke_shards.load("train")[:1])
+    with pytest.raises(ValueError, match="2 to 5 demonstrations"):
+        FewShotAdaptation(demos=one)
+    with pytest.raises(ValueError, match="ugm-adapt"):
+        build_phases(compose_train("+phase.fa={demos: 5}"))
+
+
+def test_ugm_adapt_end_to_end(smoke_run, adapted, tmp_path):
+    """``ugm-adapt`` on the smoke checkpoint: two fold demos recorded in the simulator, a short
+    fit, the task's points on the held-out garments before and after, the report's table."""
+    root, cfg, _, out = smoke_run
+    env = {**os.environ, "WANDB_SILENT": "true"}
+    run_dir = tmp_path / "run"
+    cmd = [sys.executable, "-m", "ugm.learn.adapt", "experiment=smoke", f"paths.root_dir={root}",
+           f"paths.data_dir={cfg.paths.data_dir}", f"ckpt={out['ckpt']}", "task=fold",
+           "strategy=left-right", "shots=2", "observe_points=1500", "fa.steps=4",
+           "fa.batch_size=2", "fa.negatives=32", "device=cpu", f"hydra.run.dir={run_dir}"]  # fmt: skip
+    done = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    tuned = Descriptor.load(run_dir / "model.ckpt")
+    record = tuned.hparams["adapted"]
+    assert record["task"] == "fold.left-right" and record["shots"] == 2
+    assert record["demo"].endswith("2shot.npz") and os.path.isfile(record["demo"])
+    assert tuned.hparams["phases"] == ["cd", "co", "c2f"] and tuned.hparams["ablation"] == "full"
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["queries"] == 2 * 2 * 4  # 2 test garments x 2 states x 4 points
+    for method in ("before", "after", "oracle"):
+        assert 0 <= metrics[f"{method}/acc_2cm"] <= metrics[f"{method}/acc_5cm"] <= 1
+        assert metrics[f"{method}/step1/pick0/mean_error_cm"] >= 0
+    assert metrics["oracle/mean_error_cm"] <= metrics["before/mean_error_cm"]
+    assert (run_dir / "task_points.png").stat().st_size > 10_000
+    assert "fold.left-right points on 4 held-out test states" in done.stdout + done.stderr
+
+    from ugm.report import build_tables, find_runs, read_run
+
+    (run,) = [read_run(p) for p in find_runs(run_dir)]
+    assert run.job_type == "eval_adapt" and run.config["task"] == "fold.left-right"
+    table = build_tables([run])["adaptation"]
+    assert f"| tops | fold.left-right | ours | 2 | {metrics['before/mean_error_cm']:.2f} |" in table
+
+    # an adapted checkpoint is not adapted again; the error names where it came from
+    from hydra import compose, initialize_config_dir
+
+    from ugm.learn.adapt import run_adapt
+    from ugm.train import CONF_DIR
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        again = compose("adapt", overrides=[*cmd[3:6], f"ckpt={adapted[3]}", "task=fold"])
+    with pytest.raises(ValueError, match=f"already adapted.*{out['ckpt']}"):
+        run_adapt(again, tmp_path / "again")
