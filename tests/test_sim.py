@@ -135,12 +135,34 @@ def test_invalid_pick_is_reported_per_world(two_worlds):
     place = pick + [0.1, 0.0, 0.0]
     results = sim.pick_place(pick, place, settle=False)
     assert results[0].valid
-    assert not results[1].valid and "from the cloth" in results[1].reason
+    assert not results[1].valid and "from the cloth's surface" in results[1].reason
     assert np.allclose(sim.positions()[1], q[1], atol=0.01)  # world 1 was not touched
     with pytest.raises(ValueError, match=r"pick must have shape \(W=2, A, 3\)"):
         sim.pick_place(np.zeros((3, 1, 3)), np.zeros((3, 1, 3)))
     with pytest.raises(ValueError, match="NaN"):
         sim.pick_place(np.full((2, 1, 3), np.nan), np.zeros((2, 1, 3)))
+
+
+def test_a_point_on_a_triangle_is_grasped_with_that_triangle(top):
+    """A point on the cloth between vertices (as a camera sees it) is accepted however far its
+    nearest vertex is, and the gripper holds the triangle it lies on."""
+    sim = GarmentSim(
+        [top], config=cpu_config(gripper={"pick_tolerance": 0.005, "grasp_radius": 0.001})
+    )
+    q = sim.positions()[0]
+    tri = q[top.faces]  # (F, 3, 3)
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    top_layer = tri[:, :, 2].min(axis=1) > q[:, 2].min() + 0.004
+    face = int(np.argmax(np.where(top_layer, area, 0.0)))
+    centroid = tri[face].mean(axis=0)
+    assert np.linalg.norm(q - centroid, axis=1).min() > 0.005  # no vertex within the bound
+    pick = centroid[None, None]
+    results = sim.pick_place(pick, pick + [0.0, 0.0, 0.15], lift_height=0.0, settle=False)
+    assert results[0].valid, results[0].reason
+    lifted = sim.positions()[0][top.faces[face]]
+    assert np.all(lifted[:, 2] > q[top.faces[face], 2] + 0.1), lifted
+    far = sim.pick_place(pick + [0.0, 0.0, 0.3], pick, settle=False)[0]
+    assert not far.valid and "from the cloth's surface (bound 0.005 m)" in far.reason
 
 
 def test_diverging_world_is_flagged_and_others_go_on(two_worlds):

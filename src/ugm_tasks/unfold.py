@@ -1,7 +1,7 @@
 """``unfold``: fling the garment flat with two arms (paper Section 5).
 
 Four candidate grasp pairs per category; the pair whose two points the policy scores best
-(mean score) is flung. At most ``max_flings`` flings, stopping early once the normalised
+(mean score) is flung, the widest of those tied. At most ``max_flings`` flings, stopping early once the normalised
 coverage exceeds ``stop_coverage``; success when the final normalised coverage exceeds
 ``success_coverage``.
 """
@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ugm.tasks import Episodes, Outcome, Stage, Task
+from ugm.tasks import Episodes, Outcome, Stage, Task, flat_xy
 
 # (pair name, left point, right point) per category
 PAIRS = {
@@ -46,11 +46,14 @@ class Unfold(Task):
         max_flings: at most this many flings.
         stop_coverage: stop once the normalised coverage exceeds this.
         success_coverage: success when the final normalised coverage exceeds this.
+        tie_tolerance: pairs whose mean scores are this close to the best count as tied
+            (then the widest is flung).
     """
 
     max_flings: int = 3
     stop_coverage: float = 0.8
     success_coverage: float = 0.85
+    tie_tolerance: float = 1e-6
 
     summary_metrics: ClassVar[dict[str, str]] = {
         "mean_coverage": "coverage",
@@ -68,11 +71,27 @@ class Unfold(Task):
     def act(self, episodes: Episodes, stage_index: int, points, scores):
         pairs = PAIRS[episodes.category]
         W = episodes.world_count
-        best = scores.reshape(W, len(pairs), 2).mean(axis=2).argmax(axis=1)  # (W,)
+        best = self.choose_pairs(episodes, scores)  # (W,)
         pick = points.reshape(W, len(pairs), 2, 3)[np.arange(W), best]  # (W, 2, 3)
         for w in np.flatnonzero(episodes.active):
             episodes.info[w].setdefault("pairs", []).append(pairs[best[w]][0])
         return episodes.sim.fling(pick, active=episodes.active.copy())
+
+    def choose_pairs(self, episodes: Episodes, scores) -> np.ndarray:
+        """(W,) index into the category's pairs of the pair each world flings: the best mean
+        score; among pairs within ``tie_tolerance`` of it, the widest (the pair whose keypoints
+        lie farthest apart on the flat garment, the stretch a fling needs). A learned policy's
+        scores rarely tie; the oracle's do (every point found within an edge scores 0), and
+        then this is its choice."""
+        pairs = PAIRS[episodes.category]
+        W = episodes.world_count
+        mean = np.asarray(scores, dtype=np.float64).reshape(W, len(pairs), 2).mean(axis=2)
+        out = np.zeros(W, dtype=np.int64)
+        for w, g in enumerate(episodes.garments):
+            width = np.array([np.linalg.norm(flat_xy(a, g) - flat_xy(b, g)) for _, a, b in pairs])
+            tied = mean[w] >= mean[w].max() - self.tie_tolerance
+            out[w] = int(np.argmax(np.where(tied, width, -np.inf)))
+        return out
 
     def rollout(self, episodes: Episodes, policy) -> None:
         (stage,) = self.stages(episodes.category)

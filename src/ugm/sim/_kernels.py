@@ -1,4 +1,4 @@
-"""Warp kernels of the simulator: kinematic grippers and per-world health checks."""
+"""Warp kernels of the simulator: kinematic grippers and air drag."""
 
 from __future__ import annotations
 
@@ -34,3 +34,32 @@ def advance_frame(frame: wp.array[wp.int32], last: wp.array[wp.int32]):
     """Moves the gripper paths on by one frame, stopping at the last one."""
     if frame[0] < last[0]:
         frame[0] = frame[0] + 1
+
+
+@wp.kernel
+def add_air_drag(
+    tri_indices: wp.array2d[wp.int32],  # (T, 3) triangle vertices
+    q: wp.array[wp.vec3],
+    qd: wp.array[wp.vec3],
+    density: float,  # cloth mass per area, solver units
+    drag: float,  # normal acceleration per squared normal speed, 1 / solver length
+    forces: wp.array[wp.vec3],  # (P,) external particle forces, accumulated into
+):
+    """Quadratic air drag on each triangle, against its normal and relative to still air:
+    acceleration ``-drag (v . n) |v . n| n`` for the triangle's mean velocity ``v``, as a force
+    on its mass (density x area), a third on each of its vertices."""
+    t = wp.tid()
+    i = tri_indices[t, 0]
+    j = tri_indices[t, 1]
+    k = tri_indices[t, 2]
+    normal = wp.cross(q[j] - q[i], q[k] - q[i])
+    twice_area = wp.length(normal)
+    if twice_area == 0.0:
+        return
+    n = normal / twice_area
+    v = (qd[i] + qd[j] + qd[k]) / 3.0
+    vn = wp.dot(v, n)
+    f = n * (-drag * vn * wp.abs(vn) * density * 0.5 * twice_area / 3.0)
+    wp.atomic_add(forces, i, f)
+    wp.atomic_add(forces, j, f)
+    wp.atomic_add(forces, k, f)

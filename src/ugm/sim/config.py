@@ -35,6 +35,10 @@ class ClothConfig:
             initialisation, Newton's default) or ``"once"`` (before it; about 10% faster on
             the CPU, but seen to leave a tangled garment pinned in mid-air after a fling).
         contact_ke, contact_kd, friction: cloth-table, cloth-rack and self-contact response.
+        air_drag: quadratic air drag on each triangle against its normal, 1/m: the cloth
+            decelerates by ``air_drag x v_n^2`` (``v_n`` its speed along its normal, m/s),
+            i.e. ``rho_air x C_d / (2 x mass per area)``; about 2-5 for cotton (1.2 kg/m^3,
+            C_d ~1, 0.15-0.3 kg/m^2). 0 turns it off (Newton's VBD has no air of its own).
     """
 
     density: float = 0.002
@@ -51,6 +55,7 @@ class ClothConfig:
     contact_ke: float = 1.0e5
     contact_kd: float = 10.0
     friction: float = 0.5
+    air_drag: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -58,18 +63,29 @@ class GripperConfig:
     """Kinematic grippers.
 
     Attributes:
-        grasp_radius: particles this close (horizontally) to a pick point are attached, m; on
-            a mesh coarser than this the gripper takes the nearest ring (1.1 edge lengths),
-            so that a single particle never carries the garment.
-        grasp_depth: of those, the ones within this depth below the topmost are attached, m.
-        pick_tolerance: a pick point farther than this from every particle is invalid, m (on
-            a mesh coarser than this, one edge length).
+        grasp_radius: particles this close (horizontally) to a pick point, and within
+            ``grasp_depth`` of its height, are attached, m; on a mesh coarser than this the
+            gripper reaches 1.1 edge lengths, so that a single particle never carries the
+            garment. The triangle the pick point lies on is always attached.
+        grasp_depth: m, see ``grasp_radius``.
+        pick_tolerance: a pick point farther than this from the cloth's surface (its nearest
+            triangle) is invalid, m.
         speed: gripper travel speed, m/s.
         lift_height: how high pick-and-place lifts above the higher of pick and place, m.
-        fling_speed: gripper speed during a fling's swing, m/s. The cloth whips faster than
-            the grippers, so this must stay well below the solver's speed cap (see
+        fling_speed: a fling's top swing speed, m/s. The cloth whips faster than the grippers,
+            so this must stay well below the solver's speed cap (see
             ``ClothConfig.self_contact_gap``): with 300 substeps/s a 1.6 m/s swing leaves a
             flung top folded over itself, 1.0 m/s lays it flat.
+        fling_froude: the swing speed for a garment hanging ``L`` below the grippers is
+            ``fling_froude x sqrt(g L)`` (a pendulum's speed scale), at most ``fling_speed``.
+        fling_clearance: a fling lifts the garment's lowest point this far above the table, m.
+        fling_max_height: the grippers' highest point in a fling, m.
+        fling_stretch: a fling stretches the grasped points this fraction of their flat
+            distance apart.
+        fling_max_width: the grippers' widest spread, m.
+        fling_forward: forward swing, a fraction of the hanging length.
+        fling_back: backward pull while lowering, behind the grasp point, a fraction of the
+            hanging length (0.5 centres the laid garment on where it was grasped).
     """
 
     grasp_radius: float = 0.025
@@ -78,6 +94,13 @@ class GripperConfig:
     speed: float = 0.6
     lift_height: float = 0.12
     fling_speed: float = 1.6
+    fling_froude: float = 0.6
+    fling_clearance: float = 0.1
+    fling_max_height: float = 1.3
+    fling_stretch: float = 0.9
+    fling_max_width: float = 1.4
+    fling_forward: float = 0.5
+    fling_back: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,8 @@ class ActionResult:
         frames: frames simulated for it (including settling).
         pick: (A, 3) float32 where each arm grasped, m (``None`` if nothing was grasped).
         place: (A, 3) float32 where each arm released, m (the end of the gripper path).
+        measured: what the primitive measured on the way (e.g. a fling's ``lowest_point``, m,
+            and ``stretch``, the grippers' distance over the grasped points' flat distance).
     """
 
     valid: bool
@@ -53,6 +55,7 @@ class ActionResult:
     frames: int = 0
     pick: np.ndarray | None = None
     place: np.ndarray | None = None
+    measured: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 class GarmentSim:
@@ -272,53 +275,116 @@ class GarmentSim:
         waypoints = [pick, _with_z(pick, top), _with_z(place, top), place]
         return self._grasp_move_release(pick, waypoints, speed=speed, settle=settle, active=active)
 
-    def fling(
-        self,
-        pick,
-        *,
-        height: float | None = None,
-        swing: float = 0.35,
-        speed: float | None = None,
-        settle: bool = True,
-        active=None,
-    ) -> list[ActionResult]:
-        """Two-arm fling: grasp both points, lift, stretch the cloth between them until taut,
-        swing forward (towards the side of the grasp line where most of the cloth lies), then
-        back and down so the garment lands spread out; release, settle.
+    def fling(self, pick, *, settle: bool = True, active=None) -> list[ActionResult]:
+        """Two-arm fling as a robot does it (FlingBot, Cloth Funnels), scaled to each garment:
+
+        1. grasp both points and lift them straight up until the garment hangs free of the
+           table: to its hanging length (the farthest flat point from the line between the
+           grasped points) plus ``gripper.fling_clearance``, at most ``fling_max_height``;
+        2. stretch it taut: the grippers move apart to ``fling_stretch`` x the grasped points'
+           flat distance (at most ``fling_max_width``), then hold; if the garment's lowest
+           point is still below ``fling_clearance`` (a crumpled garment hangs longer than it
+           lies flat), lift on by the difference, at most to ``fling_max_height``;
+        3. fling forward by ``fling_forward`` x the hanging length, towards the side of the
+           grasp line where most of the cloth lay, so that the face that was up stays up;
+        4. pull back by ``fling_back`` x the hanging length while lowering to the table, so the
+           cloth lays down ahead of the grippers, centred near where it was grasped; release,
+           settle.
+
+        The swing (3, 4) runs at ``fling_froude`` x sqrt(g x hanging length), at most
+        ``fling_speed`` (the worlds move in lockstep: the largest garment sets the speed).
 
         Args:
-            pick: (W, 2, 3) grasp points, m.
-            height: lift height of the grippers above the table, m (default: 0.9 x the
-                garment's longest flat extent, clipped to [0.5, 1.2]).
-            swing: forward and backward swing distance, m.
-            speed: gripper speed during the swing, m/s (default ``gripper.fling_speed``).
+            pick: (W, 2, 3) grasp points, m (points on the cloth's surface, e.g. observed ones).
+            settle: settle after releasing.
             active: (W,) bool, the worlds that act (default all), as for :meth:`pick_place`.
+
+        Returns:
+            Per world an :class:`ActionResult` whose ``measured`` holds ``hang_length`` (m),
+            ``lift_height`` (m), ``lowest_point`` (the lowest free particle once stretched, m),
+            ``stretch`` (the grippers' distance over the grasped points' flat distance) and
+            ``swing_speed`` (m/s).
         """
+        g = self.config.gripper
         pick = self._points(pick, "pick", arms=2)
         q = self.positions()
-        lifted, spread, forward, back = [], [], [], []
-        for w, g in enumerate(self.garments):
-            extent = float(np.ptp(g.vertices[:, :2], axis=0).max())
-            h = np.clip(0.9 * extent, 0.5, 1.2) if height is None else height
-            mid = pick[w, :, :2].mean(axis=0)
-            axis = pick[w, 1, :2] - pick[w, 0, :2]
-            axis = axis / (np.linalg.norm(axis) + 1e-9)
-            # taut: the grippers as far apart as the grasped points are on the flat cloth
-            ids = [int(np.argmin(np.linalg.norm(q[w] - p, axis=1))) for p in pick[w]]
-            width = min(0.95 * float(np.linalg.norm(np.subtract(*g.vertices[ids, :2]))), 1.3)
-            # fling towards where the cloth lies now: it then lands spread out over its old
-            # place with the face that was up still up
-            ahead = np.array([-axis[1], axis[0]])
-            ahead = ahead if ahead @ (q[w][:, :2].mean(axis=0) - mid) >= 0 else -ahead
-            ends = [mid - axis * width / 2, mid + axis * width / 2]
-            lifted.append([[*pick[w, a, :2], h] for a in range(2)])
-            spread.append([[*ends[a], h] for a in range(2)])
-            forward.append([[*(ends[a] + swing * ahead), h] for a in range(2)])
-            back.append([[*(ends[a] - swing * ahead), 0.05] for a in range(2)])
-        waypoints = [pick, *(np.asarray(x) for x in (lifted, spread, forward, back))]
-        swing_speed = self.config.gripper.fling_speed if speed is None else speed
-        speeds = [self.config.gripper.speed, self.config.gripper.speed, swing_speed, swing_speed]
-        return self._grasp_move_release(pick, waypoints, speed=speeds, settle=settle, active=active)
+        valid, reasons = self._pick_validity(pick, q)
+        acting = self._active(active) & valid
+        plans = [self._fling_plan(w, pick[w], q[w]) for w in range(self.world_count)]
+        hang = max((plans[w]["hang_length"] for w in np.flatnonzero(acting)), default=0.5)
+        swing_speed = min(g.fling_speed, g.fling_froude * math.sqrt(9.81 * hang))
+        lifted = np.array([p["lifted"] for p in plans])
+        spread = np.array([p["spread"] for p in plans])
+        slot = self._grasp(pick, q, acting)
+        frames = self._drive(pick, [pick, lifted, spread, spread], g.speed, acting)
+        # still on the table (a crumpled garment hangs longer than it lies): lift on, up to
+        # the highest the grippers go
+        lowest = self._lowest_free(slot)
+        raised = spread.copy()
+        raised[..., 2] = np.minimum(
+            spread[..., 2] + np.maximum(g.fling_clearance - lowest, 0.0)[:, None],
+            g.fling_max_height,
+        )
+        if np.any(acting & (raised[:, 0, 2] > spread[:, 0, 2] + 1e-3)):
+            frames += self._drive(spread, [spread, raised, raised], g.speed, acting)
+            lowest = self._lowest_free(slot)
+        for w in np.flatnonzero(acting):
+            plans[w]["lowest_point"] = float(lowest[w])
+            plans[w]["lift_height"] = float(raised[w, 0, 2])
+            for key in ("spread", "forward"):
+                plans[w][key] = [[*p[:2], raised[w, 0, 2]] for p in plans[w][key]]
+        spread = np.array([p["spread"] for p in plans])
+        forward = np.array([p["forward"] for p in plans])
+        laid = np.array([p["laid"] for p in plans])
+        frames += self._drive(spread, [spread, forward, laid], swing_speed, acting)
+        frames += self._release(slot, settle=settle)
+        results = self._results(pick, laid, valid, reasons, frames, active=acting)
+        for w in np.flatnonzero(acting):
+            if results[w].valid:
+                keep = ("hang_length", "lift_height", "lowest_point", "stretch")
+                results[w].measured = {k: float(plans[w][k]) for k in keep}
+                results[w].measured["swing_speed"] = float(swing_speed)
+        return results
+
+    def _lowest_free(self, slot: np.ndarray) -> np.ndarray:
+        """(W,) height of each world's lowest particle not held by a gripper, m."""
+        q = self.positions()
+        out = np.zeros(self.world_count)
+        for w in range(self.world_count):
+            free = slot[self._starts[w] : self._starts[w + 1]] < 0
+            out[w] = q[w][free, 2].min() if free.any() else 0.0
+        return out
+
+    def _fling_plan(self, w: int, pick: np.ndarray, q: np.ndarray) -> dict:
+        """World ``w``'s fling waypoints ((2, 3) each, m) and sizes, from the grasped points'
+        places on the flat garment; see :meth:`fling`."""
+        g, garment = self.config.gripper, self.garments[w]
+        flat = garment.vertices.astype(np.float64)
+        grasped_flat = []
+        for p in pick:
+            tri, _, bary = _closest_on_mesh(q, garment.faces, p)
+            grasped_flat.append(bary @ flat[garment.faces[tri]])
+        a, b = grasped_flat[0][:2], grasped_flat[1][:2]
+        flat_width = float(np.linalg.norm(b - a))
+        hang = float(_distance_to_segment(flat[:, :2], a, b).max())
+        width = min(g.fling_stretch * flat_width, g.fling_max_width)
+        h = min(hang + g.fling_clearance, g.fling_max_height)
+        mid = pick[:, :2].mean(axis=0)
+        axis = pick[1, :2] - pick[0, :2]
+        axis = axis / (np.linalg.norm(axis) + 1e-9)
+        ahead = np.array([-axis[1], axis[0]])
+        ahead = ahead if ahead @ (q[:, :2].mean(axis=0) - mid) >= 0 else -ahead
+        ends = [mid - axis * width / 2, mid + axis * width / 2]
+        low = 2 * self.config.cloth.particle_radius + g.grasp_depth
+        return {
+            "hang_length": hang,
+            "lift_height": h,
+            "stretch": width / max(flat_width, 1e-9),
+            "lifted": [[*pick[k, :2], h] for k in range(2)],
+            "spread": [[*ends[k], h] for k in range(2)],
+            "forward": [[*(ends[k] + g.fling_forward * hang * ahead), h] for k in range(2)],
+            "laid": [[*(ends[k] - g.fling_back * hang * ahead), low] for k in range(2)],
+        }
 
     def drop(self, *, height: float = 1.0, seed=0, settle: bool = True) -> list[ActionResult]:
         """Lift each garment by a random top-surface point to ``height`` (m above the table),
@@ -487,21 +553,22 @@ class GarmentSim:
         return mask
 
     def _pick_validity(self, pick: np.ndarray, q: list[np.ndarray]):
+        """(W,) bool: each world's pick points lie on its cloth (within ``pick_tolerance`` of
+        its surface, the nearest triangle, so any observed point does), with the reasons."""
         valid = np.ones(self.world_count, dtype=bool)
         reasons = [""] * self.world_count
+        tol = self.config.gripper.pick_tolerance
         for w in range(self.world_count):
             if self.diverged[w]:
                 valid[w], reasons[w] = False, self._diverged_reason[w]
                 continue
-            # a point on the cloth's surface (e.g. an observed one) lies within an edge length
-            # of a vertex, however coarse the mesh
-            tol = max(self.config.gripper.pick_tolerance, self.garments[w].edge_length)
             for a in range(pick.shape[1]):
-                d = float(np.linalg.norm(q[w] - pick[w, a], axis=1).min())
+                _, d, _ = _closest_on_mesh(q[w], self.garments[w].faces, pick[w, a])
                 if d > tol:
                     valid[w] = False
                     reasons[w] = (
-                        f"arm {a} pick point is {d:.3f} m from the cloth (bound {tol:.3f} m)"
+                        f"arm {a} pick point is {d:.3f} m from the cloth's surface "
+                        f"(bound {tol:.3f} m)"
                     )
                     break
         return valid, reasons
@@ -509,25 +576,43 @@ class GarmentSim:
     def _grasp_move_release(
         self, pick, waypoints, *, speed, settle, extra_settle_frames: int = 0, active=None
     ) -> list[ActionResult]:
-        cfg, S = self.config, self.config.scale
+        """Grasp at ``pick`` in the valid, active worlds, drive the grippers along
+        ``waypoints`` (a list of (W, A, 3) arrays, m), release, settle."""
         q = self.positions()
         valid, reasons = self._pick_validity(pick, q)
-        active = self._active(active)
-        for w in np.flatnonzero(~active & valid):
-            valid[w], reasons[w] = False, "left alone (not active)"
-        # an idle world's gripper stays where it is, so that it never lengthens the path
-        waypoints = [np.where(active[:, None, None], p, pick) for p in waypoints]
-        path = _sample_path(
-            waypoints, speed if speed is not None else cfg.gripper.speed, cfg.frame_dt
-        )  # (F + 1, W, A, 3)
-        frames = len(path) - 1
+        acting = self._active(active) & valid
+        slot = self._grasp(pick, q, acting)
+        speed = self.config.gripper.speed if speed is None else speed
+        frames = self._drive(pick, waypoints, speed, acting)
+        frames += self._release(slot, settle=settle, extra_settle_frames=extra_settle_frames)
+        return self._results(pick, waypoints[-1], valid, reasons, frames, active=acting)
+
+    def _grasp(self, pick: np.ndarray, q: list[np.ndarray], acting: np.ndarray) -> np.ndarray:
+        """Attaches each acting world's grasped particles to its arms' grippers (their offsets
+        from the pick points kept); returns the (P,) gripper slot of every particle (-1: free)."""
+        S = self.config.scale
         slot = np.full(self.model.particle_count, -1, dtype=np.int32)
         offset = np.zeros((self.model.particle_count, 3), dtype=np.float32)
-        for w in np.flatnonzero(valid):
+        for w in np.flatnonzero(acting):
             for a in range(pick.shape[1]):
-                ids = self._grasped(q[w], pick[w, a], self._grasp_radius(w))
+                ids = self._grasped(w, q[w], pick[w, a])
                 slot[self._starts[w] + ids] = w * _MAX_ARMS + a
                 offset[self._starts[w] + ids] = (q[w][ids] - pick[w, a]) * S
+        self._grasp_slot.assign(slot)
+        self._grasp_offset.assign(offset)
+        flags = self.model.particle_flags.numpy().copy()
+        flags[slot >= 0] &= ~_ACTIVE
+        self.model.particle_flags.assign(flags)
+        return slot
+
+    def _drive(self, at: np.ndarray, waypoints, speed, acting: np.ndarray) -> int:
+        """Moves the grippers along straight segments between ``waypoints`` ((W, A, 3), m) at
+        ``speed`` (m/s, one or one per segment); the grippers of worlds not ``acting`` stay at
+        ``at``. Returns the frames simulated."""
+        cfg, S = self.config, self.config.scale
+        waypoints = [np.where(acting[:, None, None], p, at) for p in waypoints]
+        path = _sample_path(waypoints, speed, cfg.frame_dt)  # (F + 1, W, A, 3)
+        frames = len(path) - 1
         if frames > _MAX_PATH_FRAMES:
             raise ValueError(
                 f"the gripper path takes {frames} frames, more than {_MAX_PATH_FRAMES}"
@@ -536,39 +621,40 @@ class GarmentSim:
         scene_path = np.zeros(
             (_MAX_PATH_FRAMES + 1, self.world_count, _MAX_ARMS, 3), dtype=np.float32
         )
-        scene_path[: frames + 1, :, : pick.shape[1]] = (
-            path + self.world_offsets[None, :, None]
-        ) * S
+        scene_path[: frames + 1, :, : at.shape[1]] = (path + self.world_offsets[None, :, None]) * S
         self._path.assign(scene_path.reshape(_MAX_PATH_FRAMES + 1, -1))
         self._last_frame.fill_(frames - 1)
-        self._grasp_slot.assign(slot)
-        self._grasp_offset.assign(offset)
-        flags = self.model.particle_flags.numpy().copy()
-        flags[slot >= 0] &= ~_ACTIVE
-        self.model.particle_flags.assign(flags)
         self._frame.zero_()
         for _ in range(frames):
             self._step_frame(driving=True)
-        flags = self.model.particle_flags.numpy().copy()  # release
+        return frames
+
+    def _release(self, slot: np.ndarray, *, settle: bool, extra_settle_frames: int = 0) -> int:
+        """Opens every gripper; settles if asked. Returns the frames simulated."""
+        flags = self.model.particle_flags.numpy().copy()
         flags[slot >= 0] |= _ACTIVE
         self.model.particle_flags.assign(flags)
         self._grasp_slot.fill_(-1)
-        if settle:
-            frames += self.settle(max_frames=cfg.settle_frames + extra_settle_frames)
-        total = frames
+        if not settle:
+            return 0
+        return self.settle(max_frames=self.config.settle_frames + extra_settle_frames)
+
+    def _results(self, pick, place, valid, reasons, frames: int, *, active) -> list[ActionResult]:
         results = []
         for w in range(self.world_count):
             if self.diverged[w]:
-                results.append(ActionResult(False, self._diverged_reason[w], total))
+                results.append(ActionResult(False, self._diverged_reason[w], frames))
             elif not valid[w]:
-                results.append(ActionResult(False, reasons[w], total))
+                results.append(ActionResult(False, reasons[w], frames))
+            elif not active[w]:
+                results.append(ActionResult(False, "left alone (not active)", frames))
             else:
                 results.append(
                     ActionResult(
                         True,
-                        frames=total,
-                        pick=pick[w].astype(np.float32),
-                        place=path[-1, w].astype(np.float32),
+                        frames=frames,
+                        pick=np.asarray(pick[w], dtype=np.float32),
+                        place=np.asarray(place[w], dtype=np.float32),
                     )
                 )
         return results
@@ -578,15 +664,16 @@ class GarmentSim:
         coarser mesh (so that a single particle never carries the garment)."""
         return max(self.config.gripper.grasp_radius, 1.1 * self.garments[w].edge_length)
 
-    def _grasped(self, q: np.ndarray, point: np.ndarray, radius: float) -> np.ndarray:
-        """Particle ids a gripper at ``point`` attaches: within ``radius`` horizontally, the
-        topmost first (within ``grasp_depth`` of the highest); at least the nearest one."""
+    def _grasped(self, w: int, q: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """Particle ids a gripper at ``point`` attaches in world ``w``: the three vertices of
+        the triangle the point lies on (the nearest one), and the particles within the grasp
+        radius horizontally whose height is within ``grasp_depth`` of the point's."""
         g = self.config.gripper
-        near = np.flatnonzero(np.linalg.norm(q[:, :2] - point[:2], axis=1) <= radius)
-        if len(near) == 0:
-            return np.array([int(np.argmin(np.linalg.norm(q - point, axis=1)))])
-        top = q[near, 2].max()
-        return near[q[near, 2] >= top - g.grasp_depth]
+        faces = self.garments[w].faces
+        tri, _, _ = _closest_on_mesh(q, faces, point)
+        near = np.linalg.norm(q[:, :2] - point[:2], axis=1) <= self._grasp_radius(w)
+        near &= np.abs(q[:, 2] - point[2]) <= g.grasp_depth
+        return np.union1d(faces[tri], np.flatnonzero(near)).astype(np.int64)
 
     def _step_frame(self, *, driving: bool = False) -> None:
         """One frame of substeps (grippers driven along their paths when ``driving``), then the
@@ -609,6 +696,20 @@ class GarmentSim:
         dt = cfg.frame_dt / cfg.substeps
         for k in range(cfg.substeps):
             self._state_0.clear_forces()
+            if cfg.cloth.air_drag > 0:
+                wp.launch(
+                    _kernels.add_air_drag,
+                    dim=self.model.tri_count,
+                    inputs=[
+                        self.model.tri_indices,
+                        self._state_0.particle_q,
+                        self._state_0.particle_qd,
+                        cfg.cloth.density,
+                        cfg.cloth.air_drag / cfg.scale,
+                        self._state_0.particle_f,
+                    ],
+                    device=self.device,
+                )
             self.solver.step(self._state_0, self._state_1, self._control, None, dt)
             if driving:
                 wp.launch(
@@ -692,3 +793,51 @@ def _sample_path(waypoints: list[np.ndarray], speed, frame_dt: float) -> np.ndar
         t = np.linspace(0.0, 1.0, n + 1)[1:, None, None, None]
         out.append(a[None] + t * (b - a)[None])
     return np.concatenate(out)
+
+
+def _distance_to_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) distance of each of the (N, D) points to the segment from ``a`` to ``b``."""
+    ab = b - a
+    t = np.clip((points - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+
+
+def _closest_on_mesh(q: np.ndarray, faces: np.ndarray, point: np.ndarray):
+    """The triangle of the mesh ``(q, faces)`` nearest to ``point`` ((3,), m): its index, the
+    distance to it (m) and the (3,) barycentric weights of the closest point on it (Ericson's
+    closest-point-on-triangle regions, for every triangle at once)."""
+    tri = np.asarray(q, dtype=np.float64)[faces]  # (F, 3, 3)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    p = np.asarray(point, dtype=np.float64)
+    ab, ac = b - a, c - a
+    d1, d2 = (ab * (p - a)).sum(1), (ac * (p - a)).sum(1)
+    d3, d4 = (ab * (p - b)).sum(1), (ac * (p - b)).sum(1)
+    d5, d6 = (ab * (p - c)).sum(1), (ac * (p - c)).sum(1)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+
+    def on_edge(i: int, j: int, t: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(t), 3))
+        out[:, i], out[:, j] = 1.0 - t, t
+        return out
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        bary = np.stack([va, vb, vc], 1) / np.where(np.abs(denom) > 0, denom, 1.0)[:, None]
+        # Ericson's regions, the first that holds wins: so apply them last to first
+        regions = [
+            ((d1 <= 0) & (d2 <= 0), np.eye(3)[np.zeros(len(a), int)]),
+            ((d3 >= 0) & (d4 <= d3), np.eye(3)[np.ones(len(a), int)]),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), on_edge(0, 1, d1 / (d1 - d3))),
+            ((d6 >= 0) & (d5 <= d6), np.eye(3)[np.full(len(a), 2)]),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), on_edge(0, 2, d2 / (d2 - d6))),
+            (
+                (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
+                on_edge(1, 2, (d4 - d3) / ((d4 - d3) + (d5 - d6))),
+            ),
+        ]
+        for mask, weights in reversed(regions):
+            bary = np.where(mask[:, None], weights, bary)
+    bary = np.nan_to_num(bary)
+    dist = np.linalg.norm(np.einsum("fk,fkd->fd", bary, tri) - p, axis=1)
+    best = int(np.argmin(dist))
+    return best, float(dist[best]), bary[best]
