@@ -166,6 +166,25 @@ def test_footprint_iou_ignores_pose_but_not_shape():
         metrics.footprint_iou(q[:10], q, g.faces)
 
 
+def test_unfold_flings_the_best_scored_pair_and_the_widest_of_a_tie():
+    from types import SimpleNamespace
+
+    from ugm.tasks import flat_xy
+    from ugm_tasks.unfold import PAIRS
+
+    g = make_garment("tops", seed=3, resolution="tiny", sleeve_length=0.5)
+    episodes = SimpleNamespace(garments=[g, g], world_count=2, category="tops")
+    width = [np.linalg.norm(flat_xy(a, g) - flat_xy(b, g)) for _, a, b in PAIRS["tops"]]
+    unfold = load_task("unfold")
+    tied = np.zeros((2, 8))  # the oracle's: every point found within an edge
+    tied[1, 2:4] = -0.01  # world 1: the sleeve ends not quite found
+    best = unfold.choose_pairs(episodes, tied)
+    assert best[0] == int(np.argmax(width)) and PAIRS["tops"][best[0]][0] == "sleeve_ends"
+    assert best[1] == int(np.argmax(np.where(np.arange(4) == 1, -1.0, width)))
+    scored = np.array([[0.9, 0.9, 0.1, 0.1, 0.2, 0.2, 0.3, 0.3]] * 2)  # a learned policy's
+    assert unfold.choose_pairs(episodes, scored).tolist() == [0, 0]
+
+
 def test_episode_file_drops_a_torn_last_line(tmp_path):
     path = tmp_path / "episodes.jsonl"
     path.write_text('{"episode": 0, "success": true}\n{"episode": 1, "succ')

@@ -22,13 +22,21 @@ cloth:
   contact_ke: 1.0e5
   contact_kd: 10.0
   friction: 0.5
+  air_drag: 0.0        # 1/m: quadratic drag against each triangle's normal (0: none)
 gripper:
   grasp_radius: 0.025
   grasp_depth: 0.012
   pick_tolerance: 0.04
   speed: 0.6
   lift_height: 0.12
-  fling_speed: 1.6     # m/s during a fling's swing
+  fling_speed: 1.6     # m/s, a fling's top swing speed
+  fling_froude: 0.6    # swing speed = fling_froude x sqrt(g x hanging length), at most fling_speed
+  fling_clearance: 0.1 # m, the hanging garment's lowest point above the table
+  fling_max_height: 1.3
+  fling_stretch: 0.9   # grippers apart by this x the grasped points' flat distance
+  fling_max_width: 1.4
+  fling_forward: 0.5   # forward swing, x the hanging length
+  fling_back: 0.5      # pull back while lowering, x the hanging length
 rack: null
 camera:
   height: 2.5
