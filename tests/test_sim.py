@@ -224,6 +224,11 @@ def test_fling_spreads_a_crumpled_top(top):
     pick = q[[top.keypoints["left_shoulder"], top.keypoints["right_shoulder"]]][None]
     results = sim.fling(pick)
     assert results[0].valid, results
+    m, g = results[0].measured, sim.config.gripper
+    assert set(m) == {"hang_length", "lift_height", "lowest_point", "stretch", "swing_speed"}
+    assert m["stretch"] == pytest.approx(g.fling_stretch)  # a tiny top fits the arm span
+    assert m["hang_length"] + g.fling_clearance <= m["lift_height"] <= g.fling_max_height
+    assert 0.0 < m["swing_speed"] <= g.fling_speed
     q = sim.positions()[0]
     assert np.all(np.isfinite(q)) and q[:, 2].max() < 0.2, "the garment should have landed"
     assert metrics.coverage(q, top) > before, (before, metrics.coverage(q, top))
