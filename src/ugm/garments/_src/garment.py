@@ -38,6 +38,8 @@ class Garment:
             the category (point i falls at the same template place).
         edge_length: target edge length of the mesh, metres.
         layer_gap: distance between the two layers in the flat state, metres.
+        source: where an imported garment came from (``ugm-import``: the file and its sha1);
+            empty for a procedural one.
     """
 
     category: str
@@ -54,6 +56,7 @@ class Garment:
     skeleton: np.ndarray
     edge_length: float
     layer_gap: float
+    source: str = ""
 
     _ARRAYS = ("vertices", "faces", "template", "parts", "layer", "on_seam", "skeleton")
 
@@ -80,6 +83,8 @@ class Garment:
             "edge_length": self.edge_length,
             "layer_gap": self.layer_gap,
         }
+        if self.source:  # procedural garment files stay as they were
+            meta["source"] = self.source
         arrays = {prefix + name: getattr(self, name) for name in self._ARRAYS}
         return {prefix + "meta": np.array(json.dumps(meta)), **arrays}
 

@@ -145,7 +145,37 @@ def _edge_length(outline: Outline, resolution: str | float) -> float:
 
 
 def _build(category, seed, shape, resolution, layer_gap, canonical: _Canonical) -> Garment:
-    outline = build_outline(category, shape)
+    return garment_from_outline(
+        category,
+        build_outline(category, shape),
+        seed=seed,
+        shape={k: float(v) for k, v in shape.items()},
+        keypoints=keypoint_specs(category, shape),
+        parts=lambda xy: part_labels(category, shape, xy),
+        resolution=resolution,
+        layer_gap=layer_gap,
+        canonical=canonical,
+    )
+
+
+def garment_from_outline(
+    category: str,
+    outline: Outline,
+    *,
+    seed: int,
+    shape: dict[str, float],
+    keypoints: list,
+    parts,
+    resolution: str | float,
+    layer_gap: float,
+    canonical: _Canonical | None = None,
+    source: str = "",
+) -> Garment:
+    """Meshes ``outline`` (curves named as the category's) into a garment: template coordinates
+    by the harmonic map onto the reference, ``keypoints`` (``KeypointSpec`` list) on its curves,
+    ``parts(xy)`` -> (V,) part labels of (V, 2) outline-frame positions (or None: each vertex
+    takes the part of the reference vertex nearest in template coordinates), the skeleton."""
+    canonical = _canonical(category) if canonical is None else canonical
     h = _edge_length(outline, resolution)
     shell = mesh_outline(outline, h)
     while resolution == "tiny" and len(shell.xy) > 500:
@@ -160,26 +190,28 @@ def _build(category, seed, shape, resolution, layer_gap, canonical: _Canonical) 
     z = np.where(shell.on_seam, 0.5, shell.layer.astype(np.float64)) * layer_gap
     vertices = np.concatenate([shell.xy - centre, z[:, None]], axis=1).astype(np.float32)
 
-    keypoints = {}
-    for spec in keypoint_specs(category, shape):
+    named = {}
+    for spec in keypoints:
         ids = shell.curve_ids[spec.curve, FRONT if spec.layer is None else spec.layer]
-        keypoints[spec.name] = int(ids[round(spec.t * (len(ids) - 1))])
+        named[spec.name] = int(ids[round(spec.t * (len(ids) - 1))])
 
+    labels = canonical.parts_at(template) if parts is None else parts(shell.xy)
     garment = Garment(
         category=category,
         seed=seed,
-        shape={k: float(v) for k, v in shape.items()},
+        shape=shape,
         vertices=vertices,
         faces=shell.faces,
         template=template,
-        parts=part_labels(category, shape, shell.xy).astype(np.int32),
+        parts=np.asarray(labels).astype(np.int32),
         part_names=list(PART_NAMES[category]),
         layer=shell.layer.astype(np.int8),
         on_seam=shell.on_seam,
-        keypoints=keypoints,
+        keypoints=named,
         skeleton=np.zeros(0, dtype=np.int32),
         edge_length=float(h),
         layer_gap=float(layer_gap),
+        source=source,
     )
     if len(canonical.skeleton_targets):
         garment.skeleton = skeleton_of(garment, canonical.skeleton_targets)
@@ -211,6 +243,21 @@ class _Canonical:
         self.skeleton_targets = np.zeros((0, 3), dtype=np.float32)  # none while building ref
         ref = _build(category, 0, REFERENCE[category], "default", DEFAULT_LAYER_GAP, self)
         self.skeleton_targets = _skeleton_targets(ref)
+        self.reference = ref
+
+    def parts_at(self, template: np.ndarray) -> np.ndarray:
+        """(V,) part label of each (V, 3) template place: the reference vertex's of the same
+        layer (seams count for both) nearest in template x, y."""
+        from scipy.spatial import cKDTree
+
+        ref = self.reference
+        out = np.empty(len(template), dtype=np.int64)
+        for z in (1.0, -1.0, 0.0):
+            mine = template[:, 2] == z
+            theirs = (ref.template[:, 2] == z) | ref.on_seam | (z == 0.0)
+            _, nearest = cKDTree(ref.template[theirs, :2]).query(template[mine, :2])
+            out[mine] = ref.parts[np.flatnonzero(theirs)[nearest]]
+        return out
 
 
 def _skeleton_targets(ref: Garment) -> np.ndarray:
