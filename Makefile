@@ -16,7 +16,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	if ! command -v nvidia-smi >/dev/null 2>&1; then $(BIN)/pip install 'torch==2.13.*'; fi
-	$(BIN)/pip install -e '.[test]'
+	$(BIN)/pip install -e '.[test,usd]'
 	touch $(STAMP)
 
 test: setup  ## the fast tier (what CI runs)

@@ -4,6 +4,8 @@ garments:
   train: 64
   val: 8
   test: 8
+  source: null          # a directory of garment files (ugm-import --out DIR/) that replaces
+  source_split: test    #   this split, e.g. train on procedural garments, test on imported ones
 # How the simulator deforms each garment from flat (ugm.data.SelfPlayConfig); each state after
 # a move is one sample, the flat state is sample 0.
 selfplay:

@@ -1,6 +1,12 @@
 """Training data: the garment set of a category, its self-play shards and training pairs."""
 
-from ugm.data.garment_set import SPLITS, GarmentSet, garment_set_from_config, make_garment_set
+from ugm.data.garment_set import (
+    SPLITS,
+    GarmentSet,
+    garment_set_from_config,
+    make_garment_set,
+    with_source,
+)
 from ugm.data.generate import prepare_data
 from ugm.data.selfplay import SelfPlayConfig, SelfPlaySet, generate_selfplay
 from ugm.data.shards import Shard
@@ -15,4 +21,5 @@ __all__ = [
     "generate_selfplay",
     "make_garment_set",
     "prepare_data",
+    "with_source",
 ]

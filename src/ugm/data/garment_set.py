@@ -4,10 +4,15 @@ Layout: ``<root>/<category>-<resolution>-gap<layer_gap>/<seed>.npz`` plus ``set.
 the train split come first, then val, then test, so held-out garments stay the same when the
 training set grows. Files are written atomically and existing ones are kept, so an interrupted
 run resumes where it stopped.
+
+A directory of garment files (``ugm-import ... --out DIR/``) can stand in for one split
+(``data.garments.source=DIR``, ``data.garments.source_split=test``): e.g. train on procedural
+garments, test on imported ones.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,11 +27,18 @@ SPLITS = ("train", "val", "test")
 
 @dataclass(frozen=True)
 class GarmentSet:
-    """Paths of a category's garments, by split."""
+    """Paths of a category's garments, by split; ``name`` names the set in the self-play
+    cache (the directory's name, plus the source's and a digest of its files when a split
+    comes from a garment directory)."""
 
     category: str
     directory: Path
     splits: dict[str, list[Path]]
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            object.__setattr__(self, "name", self.directory.name)
 
     def load(self, split: str) -> list[Garment]:
         return [Garment.load(path) for path in split_paths(self.splits, split)]
@@ -83,17 +95,50 @@ def garment_set_from_config(
     cfg, *, counts: dict | None = None, progress: bool = True
 ) -> GarmentSet:
     """The garment set a Hydra config describes (``category``, ``data.garments`` or
-    ``counts``, ``paths.data_dir``), made or found under ``<data_dir>/garments``."""
+    ``counts``, ``paths.data_dir``), made or found under ``<data_dir>/garments``; with
+    ``data.garments.source`` set, split ``data.garments.source_split`` is that directory's
+    garments (``with_source``)."""
     from omegaconf import OmegaConf
 
-    return make_garment_set(
+    counts = dict(counts or OmegaConf.to_container(cfg.data.garments, resolve=True))
+    source, source_split = counts.pop("source", None), counts.pop("source_split", "test")
+    source = cfg.data.garments.get("source") if source is None else source
+    source_split = cfg.data.garments.get("source_split") or source_split
+    procedural = make_garment_set(
         cfg.category.name,
-        counts or OmegaConf.to_container(cfg.data.garments, resolve=True),
+        {k: v for k, v in counts.items() if not (source and k == source_split)},
         root=Path(cfg.paths.data_dir) / "garments",
         resolution=cfg.category.resolution,
         layer_gap=cfg.category.layer_gap,
         progress=progress,
     )
+    return with_source(procedural, source, split=source_split) if source else procedural
+
+
+def with_source(
+    garment_set: GarmentSet, source: str | os.PathLike, *, split: str = "test"
+) -> GarmentSet:
+    """``garment_set`` with split ``split`` replaced by every garment file (``*.npz``, e.g.
+    written by ``ugm-import``) in the directory ``source``, all of its category."""
+    directory = Path(source)
+    if not directory.is_dir():
+        raise FileNotFoundError(f"garment source {str(directory)!r} is not a directory")
+    if split not in SPLITS:
+        raise ValueError(f"unknown source split {split!r}: valid are {list(SPLITS)}")
+    paths = sorted(directory.glob("*.npz"))
+    if not paths:
+        raise ValueError(f"garment source {str(directory)!r} holds no garment (.npz) files")
+    digest = hashlib.sha1()
+    for path in paths:
+        garment = Garment.load(path)  # ValueError naming a file that is no garment
+        if garment.category != garment_set.category:
+            raise ValueError(
+                f"garment {str(path)!r} is {garment.category}, the set is {garment_set.category}"
+            )
+        digest.update(path.name.encode() + path.read_bytes())
+    splits = {**garment_set.splits, split: paths}
+    name = f"{garment_set.name}+{directory.name}-{digest.hexdigest()[:8]}"
+    return GarmentSet(garment_set.category, garment_set.directory, splits, name)
 
 
 def _path(directory: Path, seed: int) -> Path:

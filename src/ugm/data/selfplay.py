@@ -124,7 +124,7 @@ def generate_selfplay(
         progress: show a progress bar (garments/s).
     """
     shaping = {
-        "garments": garment_set.directory.name,
+        "garments": garment_set.name,
         "sim": {k: v for k, v in sim_config.items() if k != "device"},
         "selfplay": {
             k: v
@@ -133,7 +133,7 @@ def generate_selfplay(
         },
     }
     digest = hashlib.sha1(json.dumps(shaping, sort_keys=True).encode()).hexdigest()[:10]
-    directory = Path(root) / f"{garment_set.directory.name}-{digest}"
+    directory = Path(root) / f"{garment_set.name}-{digest}"
     write_json(directory / "config.json", shaping)
     shard_splits = {
         split: [directory / split / path.name for path in garment_set.splits[split]]

@@ -313,7 +313,7 @@ def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
             "task": name,
             "task_params": OmegaConf.to_container(cfg.task, resolve=True),
             "category": OmegaConf.to_container(cfg.category, resolve=True),
-            "garments": OmegaConf.to_container(cfg.data.garments, resolve=True),
+            "garments": _garment_settings(cfg),
             "policy": cfg.policy,
             "init": cfg.init,
             "seed": cfg.seed,
@@ -325,6 +325,16 @@ def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
             "sim": asdict(sim_config),
         }
     )
+
+
+def _garment_settings(cfg) -> dict:
+    """The garment counts, and the garment source where one is set (results of procedural
+    garments keep the settings they had before sources existed)."""
+    garments = OmegaConf.to_container(cfg.data.garments, resolve=True)
+    if garments.get("source") is None:
+        garments.pop("source", None)
+        garments.pop("source_split", None)
+    return garments
 
 
 def _check_settings(path: Path, settings: dict) -> None:

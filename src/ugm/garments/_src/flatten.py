@@ -138,7 +138,10 @@ def _silhouette(flat: np.ndarray) -> shapely.Polygon:
     rings = np.concatenate([flat, flat[:, :1]], axis=1)
     tris = shapely.polygons(rings)
     tris = tris[shapely.area(tris) > (size * 1e-6) ** 2]
-    union = shapely.union_all(tris, grid_size=size * 1e-6)
+    try:
+        union = shapely.union_all(tris, grid_size=size * 1e-6)
+    except shapely.errors.GEOSException:  # a precision corner case: union at full precision
+        union = shapely.union_all(tris).buffer(0)
     close = size * 2e-3  # closes pinholes and hairline cracks between projected triangles
     union = union.buffer(close, join_style="mitre").buffer(-close, join_style="mitre")
     polygons = list(getattr(union, "geoms", [union]))

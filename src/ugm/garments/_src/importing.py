@@ -134,6 +134,3 @@ def _register(category: str, sil) -> tuple[Registration | None, str]:
         return register(category, sil.outline, sil.front), ""
     except ValueError as err:
         return None, str(err)
-
-
-__all__ = ["GarmentImportError", "ImportReport", "import_garment"]

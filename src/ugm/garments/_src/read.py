@@ -150,9 +150,9 @@ def metres_per_unit(raw: RawMesh, units: str, path: Path) -> float:
     GarmentImportError if the garment's size in metres is absurd."""
     extent = float(np.ptp(raw.vertices, axis=0).max())
     if units == "auto":
-        if raw.metres_per_unit is not None:
+        if raw.metres_per_unit is not None and _fits(extent * raw.metres_per_unit):
             scale = raw.metres_per_unit
-        else:
+        else:  # nothing declared, or declared wrong (a glTF in centimetres): the size tells
             fits = {u: s for u, s in UNITS.items() if _fits(extent * s)}
             if not fits:
                 raise GarmentImportError(
