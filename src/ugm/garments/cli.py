@@ -66,6 +66,16 @@ def draw_grid(garments: list[Garment], out: str | Path, *, labels: bool = True) 
     return out
 
 
+def parse_resolution(parser: argparse.ArgumentParser, value: str) -> str | float:
+    """``--resolution``: one of ``RESOLUTIONS`` or an edge length in metres."""
+    if value in RESOLUTIONS:
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        parser.error(f"--resolution {value!r} is neither {list(RESOLUTIONS)} nor a number")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="ugm-garments", description="Draw procedural garments coloured by template frame."
@@ -83,12 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.n < 1:
         parser.error(f"-n must be at least 1, got {args.n}")
-    resolution = args.resolution
-    if resolution not in RESOLUTIONS:
-        try:
-            resolution = float(resolution)
-        except ValueError:
-            parser.error(f"--resolution {resolution!r} is neither {list(RESOLUTIONS)} nor a number")
+    resolution = parse_resolution(parser, args.resolution)
     try:
         garments = [
             make_garment(args.category, seed=s, resolution=resolution)

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from ugm.garments._src.importing import import_garment
 from ugm.garments._src.make import CATEGORIES, RESOLUTIONS, make_garment
 from ugm.garments._src.read import SUFFIXES, UNITS, GarmentImportError
-from ugm.garments.cli import draw_grid
+from ugm.garments.cli import draw_grid, parse_resolution
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,12 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         "--any-category", action="store_true", help="import even if the outline fits badly"
     )
     args = parser.parse_args(argv)
-    resolution = args.resolution
-    if resolution not in RESOLUTIONS:
-        try:
-            resolution = float(resolution)
-        except ValueError:
-            parser.error(f"--resolution {resolution!r} is neither {list(RESOLUTIONS)} nor a number")
+    resolution = parse_resolution(parser, args.resolution)
     if args.path.is_dir():
         files = sorted(p for p in args.path.iterdir() if p.suffix.lower() in SUFFIXES)
         if not files:
