@@ -7,9 +7,9 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from garment_meshes import TSHIRT, procedural_mesh, tshirt_mesh, turned, write_usd
 from ugm.garments import Garment, GarmentImportError, import_garment, make_garment
 from ugm.garments._src.mesh import MIN_ANGLE_GUARANTEE_DEG, _min_angle_deg
+from ugm.garments.bench_import import TSHIRT, procedural_mesh, tshirt_mesh, turned, write_usd
 from ugm.garments.import_cli import main as import_main
 
 EDGE = 0.03  # m: fine enough that a keypoint's vertex sits within a few cm of its place

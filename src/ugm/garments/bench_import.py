@@ -1,9 +1,16 @@
-"""Garment mesh files for the import tests and the import benchmark: procedural garments
-exported the way other tools write them (centimetres, turned, vertices duplicated, worn-like
-puffed), a T-shirt that ugm did not make, and broken meshes."""
+"""``python -m ugm.garments.bench_import``: procedural garments exported the way other tools
+write them (centimetres, turned, every face with its own vertices, worn-like puffed) and imported
+again: how close each keypoint and template coordinate comes back, and the time an import takes.
+
+Also the mesh writers of the import tests: those exports, a T-shirt that ugm did not make, USD.
+Prints a Markdown table.
+"""
 
 from __future__ import annotations
 
+import argparse
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -91,3 +98,45 @@ def write_usd(mesh: trimesh.Trimesh, path: Path, *, metres_per_unit: float, up: 
     prim.GetFaceVertexIndicesAttr().Set([int(i) for i in mesh.faces.ravel()])
     stage.GetRootLayer().Save()
     return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    from scipy.spatial import cKDTree
+
+    from ugm.garments import CATEGORIES, import_garment, make_garment
+
+    parser = argparse.ArgumentParser(prog="python -m ugm.garments.bench_import")
+    parser.add_argument("-n", type=int, default=6, help="garments per category (seeds 1000..)")
+    parser.add_argument("--edge", type=float, default=0.025, help="edge length, m")
+    args = parser.parse_args(argv)
+    print(
+        "| category | garments | keypoint error median / max (cm) | template error median | "
+        "outline fit max | CPU s / import |"
+    )
+    print("| --- | --- | --- | --- | --- | --- |")
+    with tempfile.TemporaryDirectory() as tmp:
+        for category in CATEGORIES:
+            kp, tpl, fits, seconds = [], [], [], []
+            for seed in range(1000, 1000 + args.n):
+                original = make_garment(category, seed=seed, resolution=args.edge)
+                path = Path(tmp) / f"{category}{seed}.obj"
+                procedural_mesh(original, puff=0.04, seed=seed).export(path)
+                start = time.process_time()
+                imported, report = import_garment(path, category=category, resolution=args.edge)
+                seconds.append(time.process_time() - start)
+                fits.append(report.fit)
+                for name, vid in original.keypoints.items():
+                    d = imported.vertices[imported.keypoints[name], :2] - original.vertices[vid, :2]
+                    kp.append(float(np.linalg.norm(d)))
+                mine, theirs = imported.layer == 1, original.layer == 1
+                _, near = cKDTree(imported.vertices[mine, :2]).query(original.vertices[theirs, :2])
+                diff = imported.template[mine][near, :2] - original.template[theirs, :2]
+                tpl.append(float(np.median(np.linalg.norm(diff, axis=1))))
+            print(
+                f"| {category} | {args.n} | {100 * np.median(kp):.1f} / {100 * np.max(kp):.1f} | "
+                f"{np.median(tpl):.3f} | {max(fits):.4f} | {np.mean(seconds):.1f} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
