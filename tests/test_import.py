@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import shapely
 import trimesh
 from scipy.spatial import cKDTree
 
@@ -218,3 +219,18 @@ def test_imported_garment_simulates(worn_top):
     assert result.valid, result.reason
     q = sim.positions()[0]
     assert np.all(np.isfinite(q)) and q[:, 2].max() < 0.2
+
+
+def test_flat_single_layer_panel_in_mm(tmp_path):
+    """A flat pattern piece: one layer, no openings drawn, an .stl in millimetres."""
+    outline = shapely.Polygon(list(TSHIRT.values()))
+    v, f = trimesh.creation.triangulate_polygon(
+        outline, engine="triangle", triangle_args="pqa0.001"
+    )
+    path = tmp_path / "panel.stl"
+    trimesh.Trimesh(np.c_[v, np.zeros(len(v))] * 1000.0, f).export(path)
+    g, report = import_garment(path, category="tops", resolution="tiny")
+    assert report.metres_per_unit == 0.001 and report.openings == 1
+    width = np.ptp(g.vertices[:, 0])
+    assert width == pytest.approx(np.ptp(np.array(list(TSHIRT.values()))[:, 0]), abs=0.01)
+    check_mesh(g)
