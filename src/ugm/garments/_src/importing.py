@@ -89,8 +89,9 @@ def import_garment(
     raw = read_mesh(path)
     scale = metres_per_unit(raw, units, path)
     sil = flat_silhouettes(raw.vertices * scale, raw.faces, path)
+    wrong_openings = sil.openings in set(OPENINGS.values()) - {OPENINGS[category]}
     reg, why = _register(category, sil)
-    if reg is None or (check_category and reg.fit > MAX_FIT):
+    if reg is None or (check_category and (reg.fit > MAX_FIT or wrong_openings)):
         others = {c: _register(c, sil)[0] for c in CATEGORIES if c != category}
         fits = {c: r.fit for c, r in others.items() if r is not None}
         best = min(fits, key=fits.get) if fits else None

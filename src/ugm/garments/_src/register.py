@@ -24,7 +24,7 @@ from ugm.garments._src.outline import BACK, FRONT, Curve, Outline
 from ugm.garments._src.patterns import build_outline
 from ugm.garments._src.shapes import PARAMS, REFERENCE, failed_rules
 
-MAX_FIT = 0.03  # RMS outline distance after the fit, share of the garment's height
+MAX_FIT = 0.04  # RMS outline distance after the fit, share of the garment's height
 _SAMPLES = 160  # points along each outline in the fit
 _MAX_TURN = np.radians(20.0)  # the fitted turn stays within this of the quarter turn
 _FIRST_ITERATIONS, _ITERATIONS = 8, 60
