@@ -58,9 +58,11 @@ def total_loss(learner, batch):
     return sum(t for t in terms if t is not None)
 
 
-def test_one_batch_is_learned(batch):
+@pytest.mark.parametrize("negatives", ["sampled", "all"])
+def test_one_batch_is_learned(batch, negatives):
     torch.manual_seed(0)
-    learner = _Learner([CrossDeformation(), CrossObject()], model=SMALL)
+    phases = [CrossDeformation(negatives=negatives), CrossObject(negatives=negatives)]
+    learner = _Learner(phases, model=SMALL)
     optimiser = torch.optim.Adam(learner.parameters(), lr=1e-3)
     losses = []
     for _ in range(15):
@@ -84,12 +86,28 @@ def test_phase_terms(batch):
     deform_only = {**batch, "kind": torch.zeros_like(batch["kind"])}
     assert CrossObject().loss(learner, deform_only, features_a, features_b) is None
     # an untrained net makes mistakes everywhere: C2F finds them and gives a finite term
-    c2f = CoarseToFine(alpha=-1.0, beta=0.05)
+    c2f = CoarseToFine(alpha=-1.0, beta=0.05, mistakes=16, random_queries=0)
     term = c2f.loss(learner, batch, features_a, features_b)
     assert term is not None and torch.isfinite(term)
     term.backward()
+    # its queries are the model's own mistakes: each one's best match lies beyond beta from the
+    # true match, and every hard negative is a wrong point (farther than beta), weighted by it
+    with torch.no_grad():
+        flat_a, flat_b = batch["flat_a"][0], batch["flat_b"][0]
+        query, truth, hard, weight, mistakes, candidates = c2f._mine(
+            features_a[0], features_b[0], flat_a, flat_b, 0.005
+        )
+        assert 0 < len(query) <= 16 and 0 < mistakes <= candidates
+        assert ((flat_a[query] - flat_b[truth]).norm(dim=-1) < 0.005).all()  # true matches
+        best = (features_a[0][query] @ features_b[0].T).argmax(-1)
+        assert ((flat_b[best] - flat_b[truth]).norm(dim=-1) > c2f.beta).all()  # mistakes
+        wrong = (flat_b[hard] - flat_b[truth][:, None]).norm(dim=-1)  # (Q, k)
+        assert (wrong > c2f.beta).all()
+        torch.testing.assert_close(weight, wrong / c2f.beta)
     with pytest.raises(ValueError, match="start < stop"):
         CrossDeformation(start=0.5, stop=0.5)
+    with pytest.raises(ValueError, match="negatives must be one of"):
+        CrossObject(negatives="hard")
     assert CoarseToFine(start=0.8).active(80, 100) and not CoarseToFine(start=0.8).active(79, 100)
 
 
@@ -97,7 +115,7 @@ def test_checkpoint_is_plain_data_and_loads(smoke_run, smoke_shards):
     _, _, run_dir, out = smoke_run
     ckpt = torch.load(out["ckpt"], map_location="cpu", weights_only=True)
     assert ckpt["hyper_parameters"]["category"] == "tops"
-    assert ckpt["hyper_parameters"]["phases"] == ["cd", "co", "c2f", "fa"]
+    assert ckpt["hyper_parameters"]["phases"] == ["cd", "co", "c2f"]  # FA follows: ugm-adapt
     d = Descriptor.load(out["ckpt"])
     shard = smoke_shards.load("test")[0]
     features = d.features(shard.points[1])
@@ -169,14 +187,11 @@ def test_ddp_on_two_cpu_processes(smoke_run):
 
 
 def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
-    from hydra import compose, initialize_config_dir
-
+    from ugm import conf
     from ugm.learn.evaluate import run_eval
-    from ugm.train import CONF_DIR
 
     _, _, _, out = smoke_run
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval_corr", overrides=[f"ckpt={out['ckpt']}", "pairs=6"])
+    cfg = conf.compose("eval_corr", [f"ckpt={out['ckpt']}", "pairs=6"])
     metrics = run_eval(cfg, tmp_path)
     assert metrics["ours/deform/queries"] > 0 and "geometric/object/mean_error_cm" in metrics
     assert (tmp_path / "metrics.json").is_file() and (tmp_path / "correspondence.png").is_file()
@@ -185,7 +200,6 @@ def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
     (run,) = [read_run(p) for p in find_runs(tmp_path)]
     assert run.job_type == "eval_corr" and run.config["ablation"] == "full"
     assert run.summary["ours/all/mean_error_cm"] == pytest.approx(metrics["ours/all/mean_error_cm"])
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval_corr", overrides=[f"ckpt={tmp_path / 'none.ckpt'}"])
+    cfg = conf.compose("eval_corr", [f"ckpt={tmp_path / 'none.ckpt'}"])
     with pytest.raises(FileNotFoundError, match=r"none\.ckpt"):
         run_eval(cfg, tmp_path)

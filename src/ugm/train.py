@@ -1,4 +1,4 @@
-"""``ugm-train``: the pipeline for one category, driven by the Hydra config in ``conf/``.
+"""``ugm-train``: the pipeline for one category, driven by the Hydra config in ``ugm/conf/``.
 
     ugm-train category=tops experiment=paper        # on a GPU: the paper's scale
     ugm-train category=tops experiment=cpu          # 2 CPU cores, <= 20 minutes
@@ -22,14 +22,14 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from ugm.data.generate import CONF_DIR
-
 log = logging.getLogger("ugm.train")
-PHASE_TITLES = {"cd": "CD", "co": "CO", "c2f": "C2F", "fa": "FA"}
+PHASE_TITLES = {"cd": "CD", "co": "CO", "c2f": "C2F"}
+"""The training phases; few-shot adaptation (FA) follows training, in ``ugm-adapt``."""
 
 
 def ablation_name(phases: list[str]) -> str:
-    """``"full"`` with every phase, else ``"w/o CD"`` (etc.) for the phases left out."""
+    """``"full"`` with every training phase, else ``"w/o CD"`` (etc.) for those left out.
+    FA is not among them: its ablation is a checkpoint before and after ``ugm-adapt``."""
     missing = [PHASE_TITLES[p] for p in PHASE_TITLES if p not in phases]
     return "full" if not missing else "w/o " + "+".join(missing)
 
@@ -70,6 +70,11 @@ def build_phases(cfg: DictConfig) -> list:
 
     phases = []
     for name, settings in (cfg.phase or {}).items():
+        if name == "fa":
+            raise ValueError(
+                "conf/phase names 'fa': few-shot adaptation runs after training, on a task's "
+                "demonstrations: ugm-adapt ckpt=<model.ckpt> task=... (drop phase.fa)"
+            )
         if name not in PHASES:
             raise ValueError(f"unknown phase {name!r} in conf/phase: valid are {list(PHASES)}")
         if settings is not None:
@@ -89,7 +94,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     from ugm.data.pairs import PairConfig
     from ugm.garments.cli import draw_grid
     from ugm.learn import CorrespondenceLearner
-    from ugm.learn.evaluate import report_correspondence
+    from ugm.learn.evaluate import learning_curve_picture, report_correspondence
 
     if cfg.get("profile"):
         log.info("profile: %s (%s)", cfg.profile, cfg.get("profile_note", ""))
@@ -168,6 +173,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     trainer.save_checkpoint(model_path)  # every rank takes part; rank 0 writes
     if not trainer.is_global_zero:
         return out
+    learning_curve_picture(learner.learning_curve, run_dir / "learning_curve.png")
     config = {
         "category": cfg.category.name,
         "ckpt": str(model_path),
@@ -187,14 +193,19 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         wandb_mode=cfg.logger.wandb.mode,
     )
     picture = run_dir / "correspondence.png"
-    return {**out, "ckpt": str(model_path), "metrics": metrics, "picture": str(picture)}
+    return {
+        **out,
+        "ckpt": str(model_path),
+        "metrics": metrics,
+        "picture": str(picture),
+        "learning_curve": str(run_dir / "learning_curve.png"),
+    }
 
 
 def main() -> None:
-    if not (CONF_DIR / "train.yaml").is_file():
-        raise SystemExit(f"ugm-train: no config at {CONF_DIR}/train.yaml (set UGM_CONF)")
+    from ugm import conf
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
+    @conf.main("train")
     def _main(cfg: DictConfig) -> None:
         run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
         log.info("ugm-train %s, run directory %s", cfg.category.name, run_dir)

@@ -2,7 +2,7 @@
 and skeletons, for the categories tops, dress and trousers; and garment meshes from files
 (``import_garment``, ``ugm-import``) made into the same."""
 
-from ugm.garments._src.garment import Garment, template_colors
+from ugm.garments._src.garment import FORMAT_VERSION, Garment, template_colors
 from ugm.garments._src.importing import ImportReport, import_garment
 from ugm.garments._src.make import CATEGORIES, RESOLUTIONS, make_garment, shape_params
 from ugm.garments._src.read import SUFFIXES as MESH_SUFFIXES
@@ -11,6 +11,7 @@ from ugm.garments._src.shapes import ShapeParam
 
 __all__ = [
     "CATEGORIES",
+    "FORMAT_VERSION",
     "MESH_SUFFIXES",
     "RESOLUTIONS",
     "Garment",
