@@ -201,7 +201,7 @@ def test_imported_garments_are_a_split_of_the_garment_set(worn_top, tmp_path):
     )
     garments = garment_set_from_config(cfg, progress=False)
     assert garments.splits["test"] == [source / "top.npz"] and len(garments.splits["train"]) == 1
-    assert garments.name.startswith("tops-tiny-gap0.008+imports-")
+    assert garments.name.startswith(f"{garments.directory.name}+imports-")
     assert garments.load("test")[0].source.startswith("top.obj")
     cfg.category.name = "dress"
     with pytest.raises(ValueError, match="is tops, the set is dress"):
