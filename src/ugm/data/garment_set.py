@@ -70,6 +70,13 @@ def make_garment_set(
         resolution, layer_gap: as for ``make_garment``.
         progress: show a progress bar.
     """
+    counts = dict(counts)
+    if counts.pop("source", None) is not None:
+        raise ValueError(
+            "make_garment_set makes procedural garments: for data.garments.source "
+            "use garment_set_from_config or with_source"
+        )
+    counts.pop("source_split", None)  # the config's data.garments, without a source
     unknown = set(counts) - set(SPLITS)
     if unknown:
         raise ValueError(f"unknown split(s) {sorted(unknown)}: valid are {list(SPLITS)}")
