@@ -54,7 +54,8 @@ def draw_grid(garments: list[Garment], out: str | Path, *, labels: bool = True) 
             for k, v in g.shape.items()
             if k in ("sleeve_length", "leg_length", "skirt_length", "body_length")
         )
-        ax.set_title(f"{g.category} seed {g.seed}: {len(g.vertices)} verts\n{style}", fontsize=8)
+        name = f"imported {g.source}" if g.source else f"seed {g.seed}"
+        ax.set_title(f"{g.category} {name}: {len(g.vertices)} verts\n{style}", fontsize=8)
         ax.set_aspect("equal")
         ax.autoscale_view()
     fig.tight_layout()
@@ -63,6 +64,16 @@ def draw_grid(garments: list[Garment], out: str | Path, *, labels: bool = True) 
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def parse_resolution(parser: argparse.ArgumentParser, value: str) -> str | float:
+    """``--resolution``: one of ``RESOLUTIONS`` or an edge length in metres."""
+    if value in RESOLUTIONS:
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        parser.error(f"--resolution {value!r} is neither {list(RESOLUTIONS)} nor a number")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,12 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.n < 1:
         parser.error(f"-n must be at least 1, got {args.n}")
-    resolution = args.resolution
-    if resolution not in RESOLUTIONS:
-        try:
-            resolution = float(resolution)
-        except ValueError:
-            parser.error(f"--resolution {resolution!r} is neither {list(RESOLUTIONS)} nor a number")
+    resolution = parse_resolution(parser, args.resolution)
     try:
         garments = [
             make_garment(args.category, seed=s, resolution=resolution)
