@@ -146,6 +146,13 @@ def correspondence_picture(
     for ax in axes:
         ax.set_aspect("equal")
         ax.axis("off")
+    return _save_figure(fig, path)
+
+
+def _save_figure(fig, path: str | os.PathLike) -> Path:
+    """Writes ``fig`` to ``path`` (PNG, parents made) and closes it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -177,12 +184,7 @@ def learning_curve_picture(curve: list[dict], path: str | os.PathLike) -> Path |
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
         ax.legend()
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def log_eval_run(
