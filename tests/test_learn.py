@@ -203,3 +203,7 @@ def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
     cfg = conf.compose("eval_corr", [f"ckpt={tmp_path / 'none.ckpt'}"])
     with pytest.raises(FileNotFoundError, match=r"none\.ckpt"):
         run_eval(cfg, tmp_path)
+    # another self-play directory from the command line (e.g. imported garments' shards)
+    cfg = conf.compose("eval_corr", [f"ckpt={out['ckpt']}", f"selfplay_dir={tmp_path / 'nowhere'}"])
+    with pytest.raises(FileNotFoundError, match="set selfplay_dir="):
+        run_eval(cfg, tmp_path)

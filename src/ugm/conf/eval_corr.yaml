@@ -4,7 +4,7 @@ defaults:
   - paths: default
   - _self_
 ckpt: ???
-data: null          # self-play directory; null = the one the checkpoint was trained on
+selfplay_dir: null  # self-play directory (e.g. of imported garments); null = the checkpoint's own
 split: test
 pairs: 200          # fixed random pairs (half cross-deformation, half cross-object)
 seed: 0

@@ -253,10 +253,12 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
 
     descriptor = Descriptor.load(cfg.ckpt, device=cfg.device)  # FileNotFoundError names it
     hparams = descriptor.hparams
-    data_dir = Path(cfg.data or hparams.get("data") or "")
+    data_dir = Path(cfg.selfplay_dir or hparams.get("data") or "")
     split_dir = data_dir / cfg.split
     if not split_dir.is_dir():
-        raise FileNotFoundError(f"no {cfg.split} shards at {split_dir} (set data=<self-play dir>)")
+        raise FileNotFoundError(
+            f"no {cfg.split} shards at {split_dir} (set selfplay_dir=<self-play dir>)"
+        )
     data = SelfPlaySet(data_dir, {cfg.split: sorted(split_dir.glob("*.npz"))})
     config = {
         "category": descriptor.category,
