@@ -191,12 +191,9 @@ def test_ugm_adapt_end_to_end(smoke_run, adapted, tmp_path):
     assert f"| tops | fold.left-right | ours | 2 | {metrics['before/mean_error_cm']:.2f} |" in table
 
     # an adapted checkpoint is not adapted again; the error names where it came from
-    from hydra import compose, initialize_config_dir
-
+    from ugm import conf
     from ugm.learn.adapt import run_adapt
-    from ugm.train import CONF_DIR
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        again = compose("adapt", overrides=[*cmd[3:6], f"ckpt={adapted[3]}", "task=fold"])
+    again = conf.compose("adapt", [*cmd[3:6], f"ckpt={adapted[3]}", "task=fold"])
     with pytest.raises(ValueError, match=f"already adapted.*{out['ckpt']}"):
         run_adapt(again, tmp_path / "again")

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from ugm.garments import FORMAT_VERSION
+
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = Path(sys.executable)
 
@@ -109,7 +111,8 @@ def test_console_scripts_run_from_an_empty_directory(installed, tmp_path):
               "experiment=smoke", "observe_points=1000")  # fmt: skip
     demo = tmp_path / "data" / "demos" / "fold.left-right" / "tops-tiny-gap0.008-1shot.npz"
     assert demo.is_file() and demo.with_suffix(".png").is_file(), out
-    assert (tmp_path / "data" / "garments" / "tops-tiny-gap0.008" / "set.json").is_file()
+    garments = tmp_path / "data" / "garments" / f"tops-tiny-gap0.008-v{FORMAT_VERSION}"
+    assert (garments / "set.json").is_file()
     assert list((tmp_path / "outputs" / "demo").glob("fold.left-right/tops/*/.hydra/config.yaml"))
     assert files(installed) == before, "a run wrote into the install"
 

@@ -19,7 +19,8 @@ from ugm.garments.cli import main as garments_main
 def test_config_composes_for_every_category(category):
     cfg = compose_train(f"category={category}")
     assert cfg.category.name == category
-    assert set(cfg.data.garments) == {"train", "val", "test"}
+    assert set(cfg.data.garments) == {"train", "val", "test", "source", "source_split"}
+    assert cfg.data.garments.source is None  # procedural garments unless a directory is given
     for experiment in ("smoke", "cpu", "paper"):
         cfg = compose_train(f"category={category}", f"experiment={experiment}")
         assert cfg.data.garments.train > 0
@@ -36,7 +37,8 @@ def test_smoke_run_makes_every_output(smoke_run):
     assert (run_dir / "correspondence.png").stat().st_size > 10_000
     assert (run_dir / "learning_curve.png").stat().st_size > 10_000
     files = sorted((Path(cfg.paths.data_dir) / "garments").glob("*/*.npz"))
-    assert len(files) == sum(cfg.data.garments.values()) == 6
+    splits = ("train", "val", "test")
+    assert len(files) == sum(cfg.data.garments[s] for s in splits) == 6
     assert out["garment_set"].endswith("tops-tiny-gap0.008-v2")
     shards = sorted(Path(out["data"]).glob("*/*.npz"))
     assert len(shards) == 6

@@ -207,9 +207,9 @@ def main() -> None:
     import hydra
 
     import ugm.tasks.cli  # noqa: F401  (the run directory's ugm_task_id resolver)
-    from ugm.data.generate import CONF_DIR
+    from ugm import conf
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="adapt", version_base="1.3")
+    @conf.main("adapt")
     def _main(cfg: DictConfig) -> None:
         run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
         try:
