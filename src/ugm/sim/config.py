@@ -63,11 +63,11 @@ class GripperConfig:
     """Kinematic grippers.
 
     Attributes:
-        grasp_radius: particles this close (horizontally) to a pick point, and within
-            ``grasp_depth`` of its height, are attached, m; on a mesh coarser than this the
-            gripper reaches 1.1 edge lengths, so that a single particle never carries the
-            garment. The triangle the pick point lies on is always attached.
-        grasp_depth: m, see ``grasp_radius``.
+        grasp_radius: particles this close (horizontally) to a pick point are attached, m; on
+            a mesh coarser than this the gripper reaches 1.1 edge lengths, so that a single
+            particle never carries the garment; where none is that close, the triangle the
+            pick point lies on is attached.
+        grasp_depth: of those, the ones within this depth below the topmost are attached, m.
         pick_tolerance: a pick point farther than this from the cloth's surface (its nearest
             triangle) is invalid, m.
         speed: gripper travel speed, m/s.

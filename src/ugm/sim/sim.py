@@ -665,15 +665,18 @@ class GarmentSim:
         return max(self.config.gripper.grasp_radius, 1.1 * self.garments[w].edge_length)
 
     def _grasped(self, w: int, q: np.ndarray, point: np.ndarray) -> np.ndarray:
-        """Particle ids a gripper at ``point`` attaches in world ``w``: the three vertices of
-        the triangle the point lies on (the nearest one), and the particles within the grasp
-        radius horizontally whose height is within ``grasp_depth`` of the point's."""
+        """Particle ids a gripper at ``point`` attaches in world ``w``: those within the grasp
+        radius horizontally, of the topmost layer there (within ``grasp_depth`` of the highest);
+        where none is that close, the three vertices of the triangle the point lies on (the
+        nearest one). Adding that triangle's far vertices to a full ring pulled the neck of a
+        hung top off the rod (tests/test_sim.py::test_hang_on_the_rack), so it is the fallback."""
         g = self.config.gripper
-        faces = self.garments[w].faces
-        tri, _, _ = _closest_on_mesh(q, faces, point)
-        near = np.linalg.norm(q[:, :2] - point[:2], axis=1) <= self._grasp_radius(w)
-        near &= np.abs(q[:, 2] - point[2]) <= g.grasp_depth
-        return np.union1d(faces[tri], np.flatnonzero(near)).astype(np.int64)
+        near = np.flatnonzero(np.linalg.norm(q[:, :2] - point[:2], axis=1) <= self._grasp_radius(w))
+        if len(near) == 0:
+            faces = self.garments[w].faces
+            tri, _, _ = _closest_on_mesh(q, faces, point)
+            return faces[tri].astype(np.int64)
+        return near[q[near, 2] >= q[near, 2].max() - g.grasp_depth].astype(np.int64)
 
     def _step_frame(self, *, driving: bool = False) -> None:
         """One frame of substeps (grippers driven along their paths when ``driving``), then the
