@@ -12,7 +12,15 @@ import torch
 
 from ugm.data import Shard, prepare_data
 from ugm.data.datamodule import SelfPlayDataModule
-from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset, make_pair, view
+from ugm.data.pairs import (
+    DEFORM,
+    OBJECT,
+    PairConfig,
+    PairDataset,
+    far_negatives,
+    make_pair,
+    view,
+)
 
 
 def test_shards_hold_every_state(smoke_shards, smoke_run):
@@ -81,6 +89,45 @@ def test_negatives_lie_far_from_their_positive(smoke_shards):
         assert not (pair["negative_b"] == pair["positive_b"][:, None]).any()
     with pytest.raises(ValueError, match="negative_radius"):
         PairConfig(negative_radius=-0.01)
+
+
+def test_far_negatives_are_uniform_over_the_far_points():
+    rng = np.random.default_rng(0)
+    flat = np.stack([np.linspace(0.0, 1.0, 101), np.zeros(101), np.zeros(101)], axis=1)
+    positive = np.array([0, 50, 100])
+    drawn = far_negatives(flat, positive, 20_000, 0.3, rng)  # (3, 20000)
+    for row, p in zip(drawn, positive, strict=True):
+        allowed = np.flatnonzero(np.abs(flat[:, 0] - flat[p, 0]) > 0.3)
+        assert np.isin(row, allowed).all()
+        counts = np.bincount(row, minlength=101)[allowed]
+        assert counts.min() > 0.7 * counts.mean() and counts.max() < 1.3 * counts.mean()
+    # nearly every point close: the exact fallback; none far at all: any point but the positive
+    few = far_negatives(flat, np.array([50]), 50, 0.49, rng)
+    assert np.isin(few, [0, 100]).all()
+    none = far_negatives(flat, np.array([50]), 50, 5.0, rng)
+    assert (none != 50).all()
+
+
+def test_yaw_augment_turns_training_clouds_only(smoke_shards):
+    shards = smoke_shards.load("train")
+    plain, turned = (
+        PairDataset(shards, PairConfig(points=256, positives=4, yaw_augment=yaw), length=2)
+        for yaw in (0.0, 180.0)
+    )
+    a, b = plain[0], turned[0]  # the same draws; only the turn differs
+    for key in ("points_a", "points_b"):
+        assert np.abs(a[key] - b[key]).max() > 0.01
+        np.testing.assert_allclose(a[key][:, 2], b[key][:, 2], atol=1e-6)  # about the vertical
+        np.testing.assert_allclose(a[key].mean(0), b[key].mean(0), atol=1e-5)
+        radius = [np.linalg.norm(c[key] - c[key].mean(0), axis=1) for c in (a, b)]
+        np.testing.assert_allclose(*radius, atol=1e-5)
+    assert all(np.array_equal(a[k], b[k]) for k in a if k not in ("points_a", "points_b"))
+    config = PairConfig(points=256, positives=4, yaw_augment=180.0)
+    fixed = PairDataset(shards, config, length=2, fixed=True)[1]
+    fixed_plain = PairDataset(shards, PairConfig(points=256, positives=4), length=2, fixed=True)[1]
+    assert np.array_equal(fixed["points_a"], fixed_plain["points_a"])  # validation: never turned
+    with pytest.raises(ValueError, match="yaw_augment"):
+        PairConfig(yaw_augment=270.0)
 
 
 def _pair_keys(loader, epochs: int) -> list[list[bytes]]:

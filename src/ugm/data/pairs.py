@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 from ugm.data.shards import Shard
 
 DEFORM, OBJECT = 0, 1
+_REJECTION_ROUNDS = 6  # far_negatives' rounds of redrawing before the exact fallback
 PAIR_KINDS = {"deform": DEFORM, "object": OBJECT}
 
 
@@ -42,6 +43,11 @@ class PairConfig:
             under the layer gap so a front point never matches the back.
         negative_radius: negatives lie farther than this from their positive on the flat
             garment, m.
+        yaw_augment: training clouds are each turned about the vertical through their
+            centroid by an angle uniform in +-this, degrees (0: off). Physics is the same under
+            a turn about gravity, so a turned state is one the simulator could have made
+            (the camera looks straight down; only its perspective differs slightly).
+            Validation and test pairs are never turned.
     """
 
     points: int = 10000
@@ -50,6 +56,7 @@ class PairConfig:
     object_fraction: float = 0.5
     match_tolerance: float = 0.005
     negative_radius: float = 0.03
+    yaw_augment: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("points", "positives", "negatives"):
@@ -62,6 +69,10 @@ class PairConfig:
             raise ValueError(f"pairs.match_tolerance must be > 0, got {self.match_tolerance}")
         if not self.negative_radius >= 0:
             raise ValueError(f"pairs.negative_radius must be >= 0, got {self.negative_radius}")
+        if not 0.0 <= self.yaw_augment <= 180.0:
+            raise ValueError(
+                f"pairs.yaw_augment must be in [0, 180] degrees, got {self.yaw_augment}"
+            )
 
     @classmethod
     def from_dict(cls, values: dict) -> PairConfig:
@@ -105,6 +116,15 @@ def view(shard: Shard, state: int, n_points: int, rng: np.random.Generator) -> V
     )
 
 
+def turned_about_vertical(points: np.ndarray, degrees: float) -> np.ndarray:
+    """(N, 3) points turned by ``degrees`` about the vertical axis through their centroid."""
+    angle = np.deg2rad(degrees)
+    cos, sin = np.cos(angle), np.sin(angle)
+    rotation = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]], dtype=points.dtype)
+    centroid = points.mean(axis=0)
+    return (points - centroid) @ rotation.T + centroid
+
+
 def deformation_matches(a: View, b: View, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     """Indices (ia, ib) of the points of ``a`` with a true match in ``b``: on the same garment,
     within ``tolerance`` on the flat garment, and traced to a vertex visible in ``b``."""
@@ -146,14 +166,26 @@ def far_negatives(
 ) -> np.ndarray:
     """(P, count) indices into cloud b, for each positive uniform over the points of b farther
     than ``radius`` (m) from it on the flat garment; ``flat_b`` (N, 3), ``positive_b`` (P,).
-    Where no point is that far (a tiny cloud), uniform over all points but the positive."""
-    distance = np.linalg.norm(flat_b[None] - flat_b[positive_b][:, None], axis=-1)  # (P, N)
-    out = np.empty((len(positive_b), count), dtype=np.int64)
-    for p, row in enumerate(distance):
-        allowed = np.flatnonzero(row > radius)
+    Where no point is that far (a tiny cloud), uniform over all points but the positive.
+
+    Drawn by rejection (uniform draws, the ones too close drawn again), which is uniform over
+    the allowed points and costs P x count distances, not P x N; rows still holding a close
+    draw after a few rounds (nearly every point close) are finished exactly."""
+    N = len(flat_b)
+    centre = flat_b[positive_b][:, None]  # (P, 1, 3)
+    out = rng.integers(N, size=(len(positive_b), count))  # (P, count)
+    for _ in range(_REJECTION_ROUNDS):
+        close = np.linalg.norm(flat_b[out] - centre, axis=-1) <= radius  # (P, count)
+        if not close.any():
+            return out
+        out[close] = rng.integers(N, size=int(close.sum()))
+    close = np.linalg.norm(flat_b[out] - centre, axis=-1) <= radius
+    for p in np.flatnonzero(close.any(axis=1)):
+        distance = np.linalg.norm(flat_b - centre[p], axis=-1)  # (N,)
+        allowed = np.flatnonzero(distance > radius)
         if not len(allowed):
-            allowed = np.flatnonzero(np.arange(len(row)) != positive_b[p])
-        out[p] = allowed[rng.integers(len(allowed), size=count)]
+            allowed = np.flatnonzero(np.arange(N) != positive_b[p])
+        out[p, close[p]] = allowed[rng.integers(len(allowed), size=int(close[p].sum()))]
     return out
 
 
@@ -247,7 +279,12 @@ class PairDataset(torch.utils.data.Dataset):
             a, b = self.shards[i_shard], self.shards[j_shard]
             i_a, i_b = rng.integers(a.num_states), rng.integers(b.num_states)
         n = self.config.points
-        return make_pair(view(a, i_a, n, rng), view(b, i_b, n, rng), kind, self.config, rng)
+        pair = make_pair(view(a, i_a, n, rng), view(b, i_b, n, rng), kind, self.config, rng)
+        if self.config.yaw_augment > 0 and not self.fixed:
+            for key in ("points_a", "points_b"):
+                angle = rng.uniform(-self.config.yaw_augment, self.config.yaw_augment)
+                pair[key] = turned_about_vertical(pair[key], angle)
+        return pair
 
     def _kind(self, rng: np.random.Generator) -> int:
         if len(self.kinds) == 1:

@@ -108,21 +108,27 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m ugm.garments.bench_import")
     parser.add_argument("-n", type=int, default=6, help="garments per category (seeds 1000..)")
     parser.add_argument("--edge", type=float, default=0.025, help="edge length, m")
+    parser.add_argument("--categories", nargs="+", default=list(CATEGORIES), choices=CATEGORIES)
     args = parser.parse_args(argv)
     print(
-        "| category | garments | keypoint error median / max (cm) | template error median | "
-        "outline fit max | CPU s / import |"
+        "| category | garments | refused | keypoint error median / max (cm) | "
+        "template error median | outline fit max | CPU s / import |"
     )
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     with tempfile.TemporaryDirectory() as tmp:
-        for category in CATEGORIES:
-            kp, tpl, fits, seconds = [], [], [], []
+        for category in args.categories:
+            kp, tpl, fits, seconds, refused = [], [], [], [], []
             for seed in range(1000, 1000 + args.n):
                 original = make_garment(category, seed=seed, resolution=args.edge)
                 path = Path(tmp) / f"{category}{seed}.obj"
                 procedural_mesh(original, puff=0.04, seed=seed).export(path)
                 start = time.process_time()
-                imported, report = import_garment(path, category=category, resolution=args.edge)
+                try:
+                    imported, report = import_garment(path, category=category, resolution=args.edge)
+                except ValueError as error:  # a refusal (GarmentImportError or no fit): count, show
+                    refused.append(seed)
+                    print(f"<!-- {category} seed {seed} refused: {error} -->", flush=True)
+                    continue
                 seconds.append(time.process_time() - start)
                 fits.append(report.fit)
                 for name, vid in original.keypoints.items():
@@ -132,9 +138,14 @@ def main(argv: list[str] | None = None) -> None:
                 _, near = cKDTree(imported.vertices[mine, :2]).query(original.vertices[theirs, :2])
                 diff = imported.template[mine][near, :2] - original.template[theirs, :2]
                 tpl.append(float(np.median(np.linalg.norm(diff, axis=1))))
+            if not seconds:
+                print(f"| {category} | {args.n} | {len(refused)} | - | - | - | - |")
+                continue
             print(
-                f"| {category} | {args.n} | {100 * np.median(kp):.1f} / {100 * np.max(kp):.1f} | "
-                f"{np.median(tpl):.3f} | {max(fits):.4f} | {np.mean(seconds):.1f} |"
+                f"| {category} | {args.n} | {len(refused)} | {100 * np.median(kp):.1f} / "
+                f"{100 * np.max(kp):.1f} | {np.median(tpl):.3f} | {max(fits):.4f} | "
+                f"{np.mean(seconds):.1f} |",
+                flush=True,
             )
 
 
