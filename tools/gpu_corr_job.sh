@@ -1,45 +1,76 @@
 #!/usr/bin/env bash
 # GPU job for issue 12: experiment=gpu_quick end to end, then variants on the same data.
 # On the device machine, after the wheel parts are assembled into /tmp/site (DEVELOPERS.md):
-#   bash tools/gpu_corr_job.sh full dense wo_cd    # each job ~6 min on an H200; $OUT gets logs,
-#   metrics and the pictures, and table.txt the summary.
+#   bash tools/gpu_corr_job.sh full dense wo_cd          # one after another (~6 min each, H200)
+#   PARALLEL=1 STEPS=1000 bash tools/gpu_corr_job.sh dense dense_yaw
+#     # the first makes the self-play data, then all train at once on the one GPU
+# $OUT gets each run's log and metrics (held-out test pairs, and the same on training garments,
+# so the generalisation gap shows), the first run's pictures, and table.txt the summary.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1 WANDB_MODE=disabled WANDB_SILENT=true
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/table.txt
-R=/tmp/r
-train() {  # name, overrides...
-  local name=$1; shift
-  local t0=$(date +%s)
-  python3 -m ugm.train category=tops experiment=gpu_quick logger.wandb.mode=disabled paths.root_dir=$R "$@" > $OUT/$name.log 2>&1
-  local rc=$? t1=$(date +%s)
-  local run=$(ls -td $R/outputs/train/tops/*/ | head -1)
-  cp $run/metrics.json $OUT/${name}_metrics.json 2>/dev/null
-  [ "$name" = full -o "$name" = dense ] && cp $run/learning_curve.png $run/correspondence.png $OUT/ 2>/dev/null
-  python3 - "$OUT/${name}_metrics.json" "$name" "$((t1-t0))" "$rc" >> $OUT/table.txt <<'PY'
+R=${R:-/tmp/r}
+STEPS=${STEPS:-}
+DENSE="+phase.cd.negatives=all +phase.co.negatives=all data.pairs.positives=128"
+
+overrides() {  # job name -> its overrides
+  case $1 in
+    full) echo "" ;;
+    dense) echo "$DENSE" ;;
+    dense_yaw) echo "$DENSE data.pairs.yaw_augment=180" ;;
+    dense_yaw30) echo "$DENSE data.pairs.yaw_augment=30" ;;
+    dense_deform) echo "$DENSE data.pairs.object_fraction=0.25" ;;
+    dense_wd) echo "$DENSE trainer.weight_decay=1e-3" ;;
+    dense_wo_cd) echo "~phase.cd +phase.co.negatives=all data.pairs.positives=128" ;;
+    dense_wo_c2f) echo "~phase.c2f $DENSE" ;;
+    wo_cd) echo "~phase.cd" ;;
+    wo_co) echo "~phase.co" ;;
+    wo_c2f) echo "~phase.c2f" ;;
+    *) echo "unknown job $1" >&2; return 1 ;;
+  esac
+}
+
+summary() {  # metrics.json, label -> one line per method
+  python3 - "$1" "$2" <<'PY'
 import json, sys
-path, name, secs, rc = sys.argv[1:]
+path, label = sys.argv[1:]
 try:
     m = json.load(open(path))
 except Exception as e:
-    print(f"{name}: rc={rc} {secs}s no metrics ({e})"); sys.exit()
-print(f"{name}: rc={rc} {secs} s")
+    print(f"  {label}: no metrics ({e})"); sys.exit()
 for meth in ("ours", "geometric", "nearest", "untrained"):
-    print("  " + meth + " " + " ".join(
+    print(f"  {label} {meth} " + " ".join(
         f"{k}={m.get(f'{meth}/{k}/mean_error_cm', float('nan')):.2f}/{m.get(f'{meth}/{k}/median_error_cm', float('nan')):.2f}cm"
         f"@5={100*m.get(f'{meth}/{k}/acc_5cm', float('nan')):.0f}%"
         for k in ("deform", "object", "object_dense")))
 PY
 }
-for job in "$@"; do
-  case $job in
-    full) train full ;;
-    dense) train dense +phase.cd.negatives=all +phase.co.negatives=all data.pairs.positives=128 ;;
-    dense_wo_cd) train dense_wo_cd '~phase.cd' +phase.co.negatives=all data.pairs.positives=128 ;;
-    dense_wo_c2f) train dense_wo_c2f '~phase.c2f' +phase.cd.negatives=all +phase.co.negatives=all data.pairs.positives=128 ;;
-    wo_cd) train wo_cd "~phase.cd" ;;
-    wo_co) train wo_co "~phase.co" ;;
-    wo_c2f) train wo_c2f "~phase.c2f" ;;
-  esac
-  grep -E "it/s|Error|error" $OUT/$job.log | tail -2 | cut -c1-300 >> $OUT/table.txt
-done
+
+train() {  # name
+  local name=$1 run=$R/outputs/$1 t0=$(date +%s)
+  python3 -m ugm.train category=tops experiment=${EXPERIMENT:-gpu_quick} logger.wandb.mode=disabled \
+    paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS} $(overrides $name) \
+    > $OUT/$name.log 2>&1
+  local rc=$? t1=$(date +%s)
+  cp $run/metrics.json $OUT/${name}_metrics.json 2>/dev/null
+  [ -e $OUT/learning_curve.png ] || cp $run/learning_curve.png $run/correspondence.png $OUT/ 2>/dev/null
+  # the same measurement on training garments: how much of the error is generalisation
+  local ckpt=$(ls $run/*.ckpt 2>/dev/null | head -1)
+  [ -n "$ckpt" ] && python3 -m ugm.learn.evaluate ckpt=$ckpt split=train device=${EVAL_DEVICE:-cuda} \
+    wandb_mode=disabled paths.root_dir=$R hydra.run.dir=$run/on_train \
+    > $OUT/${name}_train.log 2>&1
+  { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)"
+    summary $OUT/${name}_metrics.json test
+    summary $run/on_train/metrics.json train; } > $OUT/$name.txt
+}
+
+if [ "${PARALLEL:-0}" = 1 ] && [ $# -gt 1 ]; then
+  train $1 & first=$!
+  until grep -q "self-play data:" $OUT/$1.log 2>/dev/null || ! kill -0 $first 2>/dev/null; do sleep 5; done
+  for job in "${@:2}"; do train $job & done
+  wait
+else
+  for job in "$@"; do train $job; done
+fi
+for job in "$@"; do cat $OUT/$job.txt >> $OUT/table.txt; done
 cat $OUT/table.txt
