@@ -62,8 +62,8 @@ clean:
 bench-garments: setup  ## ms per procedural garment, per category and resolution
 	$(BIN)/python -m ugm.garments.bench
 
-bench-sim: setup  ## simulator speed on this machine's device (GPU if there is one)
-	$(BIN)/python -m ugm.sim.bench
+bench-sim: setup  ## simulator speed and per-kernel time on this machine's device (GPU if there is one), ARGS='--worlds 1 64 --out f.json'
+	$(BIN)/python -m ugm.sim.bench $(ARGS)
 
 .PHONY: tables
 RUNS ?= outputs

@@ -16,7 +16,7 @@ from ugm.sim.camera import CameraConfig
 __all__ = ["ClothConfig", "GripperConfig", "RackConfig", "SimConfig"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ClothConfig:
     """Cloth material and contact (Newton VBD coefficients at centimetre scale).
 
@@ -31,9 +31,26 @@ class ClothConfig:
             particle more than about 0.42 x (margin + gap) per substep (its penetration-free
             truncation), so this also caps the cloth's speed at that distance per substep:
             0.42 x 1.5 cm at 600 substeps/s is 3.8 m/s, enough for a fall from 0.7 m.
-        self_contact_detection: ``"twice"`` per step (before and after the solver's
-            initialisation, Newton's default) or ``"once"`` (before it; about 10% faster on
-            the CPU, but seen to leave a tangled garment pinned in mid-air after a fling).
+        self_contact_detection: when in a substep self-contact detection runs: ``"twice"``
+            (before and after the solver's initialisation, Newton's default), ``"once"``
+            (before it; seen to leave a tangled garment pinned in mid-air after a fling) or
+            ``"iterations"`` (before it, then before every
+            ``self_contact_detection_interval``-th VBD iteration). Each detection resets the
+            motion budget of the truncation (0.42 x (margin + gap) per particle), so more
+            detections let the cloth move farther per substep, at their cost.
+        self_contact_detection_interval: for ``"iterations"``: detect before iterations k,
+            2k, ... (k this value, >= 1).
+        self_contact_truncation: when the penetration-free truncation runs within an
+            iteration (``ugm.sim._vbd``): ``"colour"`` (after every colour over every contact,
+            Newton's own), ``"own_colour"`` (after every colour over the contacts that colour
+            moved: the same guarantee, fewer planes) or ``"iteration"`` (once per iteration
+            over every contact, the colours between clamped to the isotropic bound only).
+        self_contact_vertex_buffer, self_contact_edge_buffer: contacts kept per vertex
+            (vertex-triangle) and per edge (edge-edge); pairs beyond them are dropped
+            silently by Newton's detection, so too small lets layers pass through.
+        color_bending: graph colouring that counts bending neighbours (Newton's default,
+            more colours) or only triangle neighbours (fewer colours, so fewer kernel
+            launches per iteration; bending pairs of one colour then update in one pass).
         contact_ke, contact_kd, friction: cloth-table, cloth-rack and self-contact response.
         air_drag: quadratic air drag on each triangle against its normal, 1/m: the cloth
             decelerates by ``air_drag x v_n^2`` (``v_n`` its speed along its normal, m/s),
@@ -52,6 +69,11 @@ class ClothConfig:
     self_contact_margin: float = 0.003
     self_contact_gap: float = 0.012
     self_contact_detection: str = "twice"
+    self_contact_detection_interval: int = 1
+    self_contact_truncation: str = "colour"
+    self_contact_vertex_buffer: int = 32
+    self_contact_edge_buffer: int = 64
+    color_bending: bool = True
     contact_ke: float = 1.0e5
     contact_kd: float = 10.0
     friction: float = 0.5
@@ -170,10 +192,26 @@ class SimConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"sim config {name}={getattr(self, name)!r} must be > 0")
         c = self.cloth
-        if c.self_contact_detection not in ("once", "twice"):
+        choices = {
+            "self_contact_detection": ("once", "twice", "iterations"),
+            "self_contact_truncation": ("colour", "own_colour", "iteration"),
+        }
+        for name, valid in choices.items():
+            if getattr(c, name) not in valid:
+                raise ValueError(
+                    f"sim config cloth.{name}={getattr(c, name)!r}: valid are {', '.join(valid)}"
+                )
+        for name in (
+            "self_contact_detection_interval",
+            "self_contact_vertex_buffer",
+            "self_contact_edge_buffer",
+        ):
+            value = getattr(c, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"sim config cloth.{name}={value!r} must be an int >= 1")
+        if c.self_contact_gap < 0:
             raise ValueError(
-                f"sim config cloth.self_contact_detection={c.self_contact_detection!r}: "
-                "valid are 'once', 'twice'"
+                f"sim config cloth.self_contact_gap={c.self_contact_gap!r} must be >= 0"
             )
         if c.self_contact_margin <= 0 or c.particle_radius <= 0:
             raise ValueError("sim config cloth.self_contact_margin and particle_radius must be > 0")

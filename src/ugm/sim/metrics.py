@@ -1,4 +1,5 @@
-"""Task metrics on cloth states: coverage, mask IoU, keypoint distances and a hang check.
+"""Metrics on cloth states: coverage, mask IoU, keypoint distances, a hang check, and the
+front/back layer order (whether the simulator let one layer pass through the other).
 
 NumPy only. Positions are (V, 3) arrays in metres, z up, the table plane at ``table_z``.
 """
@@ -8,21 +9,26 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from ugm.garments import Garment
 
 __all__ = [
     "HangResult",
+    "LayerOrder",
     "coverage",
     "coverage_area",
     "footprint_iou",
     "hang_check",
     "keypoint_distances",
+    "layer_order",
+    "layer_pairs",
     "mask_iou",
     "surface_samples",
 ]
 
 SOFTGYM_RADIUS = 0.00625  # SoftGym's cloth particle radius, m
+TOPOLOGICAL_RINGS = 3  # layer_pairs leaves out pairs this few mesh edges apart
 
 
 def coverage_area(
@@ -320,6 +326,172 @@ def hang_check(
     else:
         reason = f"hangs on the rod, lowest point z = {min_z:.3f} m"
     return HangResult(held and not touching, touching, held, min_z, reason)
+
+
+@dataclass(frozen=True)
+class LayerOrder:
+    """The front/back order of a double-layer garment's flat-state vertex-triangle pairs.
+
+    Attributes:
+        pairs: pairs checked (those whose vertex is still over its triangle, near it).
+        crossed: of those, pairs whose vertex lies on the outer side of its triangle: one
+            layer passed through the other there.
+        total: all pairs of the garment (checked or not).
+    """
+
+    pairs: int
+    crossed: int
+    total: int
+
+
+def layer_pairs(garment: Garment) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The flat state's vertex-triangle pairs across the two layers.
+
+    Each vertex of one layer (seams and the rims of openings left out) is paired with the
+    triangle of the other layer straight below or above it in the flat state, triangles at an
+    opening left out (there a layer may fold round the other's free edge without passing
+    through it).
+
+    Returns:
+        vertex (N,) int64 ids; triangle (N,) int64 face ids; bary (N, 3) float64 barycentric
+        weights of the vertex's flat (x, y) in its triangle.
+    """
+    v = np.asarray(garment.vertices, dtype=np.float64)
+    faces = np.asarray(garment.faces, dtype=np.int64)
+    normal_z = _face_normals(v, faces)[:, 2]
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    uniq, count = np.unique(edges, axis=0, return_counts=True)
+    rim = np.zeros(len(v), dtype=bool)
+    rim[uniq[count == 1].ravel()] = True
+    usable_face = ~rim[faces].any(axis=1)
+    usable_vertex = ~rim & ~np.asarray(garment.on_seam, dtype=bool)
+    layer = np.asarray(garment.layer)
+    near = _within_rings(len(v), faces, TOPOLOGICAL_RINGS)
+    out_v, out_t, out_b = [], [], []
+    for vertex_layer, face_side in ((1, normal_z < 0), (0, normal_z > 0)):
+        ids = np.flatnonzero(usable_vertex & (layer == vertex_layer))
+        tris = np.flatnonzero(face_side & usable_face)
+        if len(ids) == 0 or len(tris) == 0:
+            continue
+        a, b, c = (v[faces[tris, k], :2] for k in range(3))
+        for chunk in np.array_split(ids, max(1, len(ids) // 256)):
+            bary = _barycentric_2d(v[chunk, :2], a, b, c)  # (n, T, 3)
+            inside = (bary >= -1e-9).all(axis=2)
+            has = inside.any(axis=1)
+            first = inside.argmax(axis=1)
+            out_v.append(chunk[has])
+            out_t.append(tris[first[has]])
+            out_b.append(bary[np.flatnonzero(has), first[has]])
+    if not out_v:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))
+    vertex, tri, bary = (np.concatenate(x) for x in (out_v, out_t, out_b))
+    # a vertex a few rings from its triangle (beside a seam) may fold round the seam, and
+    # Newton's VBD ignores contacts that close (particle_topological_contact_filter_threshold)
+    corners = faces[tri]
+    close = np.zeros(len(vertex), dtype=bool)
+    for k in range(3):
+        close |= np.asarray(near[vertex, corners[:, k]]).ravel() > 0
+    return vertex[~close], tri[~close], bary[~close]
+
+
+def layer_order(
+    garment: Garment,
+    positions: np.ndarray,
+    *,
+    max_distance: float | None = None,
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    exclude: np.ndarray | None = None,
+) -> LayerOrder:
+    """Whether the two layers of ``garment`` kept their order in the state ``positions``.
+
+    For every flat-state pair of :func:`layer_pairs` (a vertex and the triangle of the other
+    layer below or above it) the vertex starts on the triangle's inner side (against the
+    triangle's outward normal). Cloth that never passes through itself keeps it there as long
+    as the vertex stays over its triangle: so a pair whose vertex now projects into its
+    triangle, within ``max_distance`` of its plane, but lies on the outer side has crossed.
+    Pairs that moved apart (the vertex off its triangle or farther) are not checked.
+
+    Args:
+        garment: the garment, in its flat rest state.
+        positions: (V, 3) its particle positions now, metres.
+        max_distance: pairs farther than this from their triangle's plane are not checked, m
+            (default: twice the flat state's layer gap; a layer pushed through the other by
+            the solver stays in contact with it, while a coarse triangle spanning a sharp fold
+            can leave a vertex centimetres off its plane on either side).
+        pairs: :func:`layer_pairs` of the garment, if already computed.
+        exclude: (V,) bool, vertices whose pairs are not checked (e.g. the particles a
+            gripper held, ``GarmentSim.held_particles``: a gripper's pinch moves them as
+            one, without the solver's truncation).
+
+    Returns:
+        A :class:`LayerOrder`; the flat state itself has ``crossed == 0``.
+    """
+    p = _check_garment_positions(positions, garment)
+    limit = 2.0 * garment.layer_gap if max_distance is None else float(max_distance)
+    if not (np.isfinite(limit) and limit > 0):
+        raise ValueError(f"max_distance must be a finite number > 0 m, got {max_distance!r}")
+    vertex, tri, _ = layer_pairs(garment) if pairs is None else pairs
+    corners = p[np.asarray(garment.faces, dtype=np.int64)[tri]]  # (N, 3, 3)
+    normal = _face_normals_of(corners)
+    signed = ((p[vertex] - corners[:, 0]) * normal).sum(axis=1)  # > 0: outer side
+    foot = p[vertex] - signed[:, None] * normal
+    bary = _barycentric_3d(foot, corners)
+    checked = (bary >= -0.05).all(axis=1) & (np.abs(signed) <= limit)
+    if exclude is not None:
+        skip = np.asarray(exclude, dtype=bool)
+        if skip.shape != (len(p),):
+            raise ValueError(f"exclude must be a ({len(p)},) bool array, got shape {skip.shape}")
+        faces = np.asarray(garment.faces, dtype=np.int64)
+        checked &= ~skip[vertex] & ~skip[faces[tri]].any(axis=1)
+    crossed = checked & (signed > 0)
+    return LayerOrder(int(checked.sum()), int(crossed.sum()), len(vertex))
+
+
+def _within_rings(n: int, faces: np.ndarray, rings: int):
+    """(n, n) sparse CSR matrix, nonzero where two vertices are at most ``rings`` mesh edges
+    apart."""
+    edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    adjacency = sparse.coo_matrix(
+        (np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n)
+    ).tocsr()
+    step = adjacency + sparse.identity(n, format="csr")
+    near = sparse.identity(n, format="csr")
+    for _ in range(rings):
+        near = (near @ step).tocsr()
+        near.data[:] = 1.0
+    return near
+
+
+def _face_normals(v: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    return _face_normals_of(v[faces])
+
+
+def _face_normals_of(corners: np.ndarray) -> np.ndarray:
+    """(N, 3) unit normals of the (N, 3, 3) triangles (right-handed corner order)."""
+    n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
+
+
+def _barycentric_2d(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(n, T, 3) barycentric weights of each of the (n, 2) points in each of T triangles."""
+    v0, v1 = b - a, c - a  # (T, 2)
+    den = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+    den = np.where(np.abs(den) > 1e-18, den, np.inf)
+    d = p[:, None, :] - a[None]  # (n, T, 2)
+    w1 = (d[..., 0] * v1[:, 1] - v1[:, 0] * d[..., 1]) / den
+    w2 = (v0[:, 0] * d[..., 1] - d[..., 0] * v0[:, 1]) / den
+    return np.stack([1.0 - w1 - w2, w1, w2], axis=-1)
+
+
+def _barycentric_3d(p: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(N, 3) barycentric weights of the (N, 3) points in their (N, 3, 3) triangles' planes."""
+    v0, v1, d = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], p - corners[:, 0]
+    d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+    d20, d21 = (d * v0).sum(1), (d * v1).sum(1)
+    den = np.maximum(d00 * d11 - d01 * d01, 1e-30)
+    w1 = (d11 * d20 - d01 * d21) / den
+    w2 = (d00 * d21 - d01 * d20) / den
+    return np.stack([1.0 - w1 - w2, w1, w2], axis=1)
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ import warp as wp
 
 from ugm.garments import Garment
 from ugm.sim import _kernels
+from ugm.sim._vbd import TruncatingVBD
 from ugm.sim.camera import Observation, TopDownCamera
 from ugm.sim.config import SimConfig
 
@@ -31,6 +32,7 @@ _SELF_CONTACT = newton.solvers.SolverBase.CollisionSlot.SOFT_SELF_CONTACT
 _DETECTION = {  # when in a step self-contact detection runs
     "once": newton.solvers.SolverBase.CollisionFrequencyType.PRE_INIT,
     "twice": newton.solvers.SolverBase.CollisionFrequencyType.PRE_POST_INIT,
+    "iterations": newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS,
 }
 _MAX_ARMS = 2
 _MAX_PATH_FRAMES = 4096  # longest gripper path of one primitive, frames
@@ -125,21 +127,25 @@ class GarmentSim:
                 self._add_rack(builder, self.world_offsets[w])
             builder.end_world()
         builder.add_ground_plane()
-        builder.color(include_bending=True)
+        builder.color(include_bending=c.color_bending)
         self.model = builder.finalize(device=self.device)
         self.model.soft_contact_ke = c.contact_ke
         self.model.soft_contact_kd = c.contact_kd
         self.model.soft_contact_mu = c.friction
         self.model.edge_rest_angle.zero_()  # the flat state is the bending rest shape
         pipeline = newton.CollisionPipeline(self.model, soft_contact_gap=c.particle_radius * S)
-        self.solver = newton.solvers.SolverVBD(
+        self.solver = TruncatingVBD(
             self.model,
+            truncation=c.self_contact_truncation,
             iterations=cfg.iterations,
             particle_enable_self_contact=c.self_contact,
             particle_self_contact_margin=c.self_contact_margin * S,
             particle_self_contact_gap=c.self_contact_gap * S,
+            particle_vertex_contact_buffer_size=c.self_contact_vertex_buffer,
+            particle_edge_contact_buffer_size=c.self_contact_edge_buffer,
             collision_pipeline=pipeline,
             collision_frequency_type={_SELF_CONTACT: _DETECTION[c.self_contact_detection]},
+            collision_frequency={_SELF_CONTACT: c.self_contact_detection_interval},
         )
         self._state_0, self._state_1 = self.model.state(), self.model.state()
         self._control = self.model.control()
@@ -148,6 +154,7 @@ class GarmentSim:
         P = self.model.particle_count
         self._grasp_slot = wp.full(P, -1, dtype=wp.int32, device=self.device)
         self._grasp_offset = wp.zeros(P, dtype=wp.vec3, device=self.device)
+        self._held = np.zeros(P, dtype=bool)  # held by a gripper since the last reset
         self._path = wp.zeros(
             (_MAX_PATH_FRAMES + 1, self.world_count * _MAX_ARMS), dtype=wp.vec3, device=self.device
         )
@@ -174,8 +181,18 @@ class GarmentSim:
             state.particle_qd.zero_()
         self.model.particle_flags.assign(self._flags_rest)
         self._grasp_slot.fill_(-1)
+        self._held[:] = False
         self.diverged[:] = False
         self._diverged_reason = [""] * self.world_count
+
+    def held_particles(self) -> list[np.ndarray]:
+        """Per world, a (V_w,) bool array: the particles a gripper held since the last
+        :meth:`reset` (or :meth:`set_positions` of that world). Their motion was prescribed,
+        not simulated (e.g. to leave them out of ``metrics.layer_order``)."""
+        return [
+            self._held[self._starts[w] : self._starts[w + 1]].copy()
+            for w in range(self.world_count)
+        ]
 
     def positions(self) -> list[np.ndarray]:
         """Particle positions of each world: a list of (V_w, 3) float32 arrays, metres."""
@@ -209,6 +226,7 @@ class GarmentSim:
                 )
             q[sl] = (p + self.world_offsets[w]) * S
             flags[sl], slot[sl] = self._flags_rest[sl], -1
+            self._held[sl] = False
             self.diverged[w], self._diverged_reason[w] = False, ""
         for state in (self._state_0, self._state_1):
             qd = state.particle_qd.numpy().copy()
@@ -600,6 +618,7 @@ class GarmentSim:
                 offset[self._starts[w] + ids] = (q[w][ids] - pick[w, a]) * S
         self._grasp_slot.assign(slot)
         self._grasp_offset.assign(offset)
+        self._held |= slot >= 0
         flags = self.model.particle_flags.numpy().copy()
         flags[slot >= 0] &= ~_ACTIVE
         self.model.particle_flags.assign(flags)

@@ -19,6 +19,12 @@ cloth:
   self_contact: true
   self_contact_margin: 0.003
   self_contact_gap: 0.012
+  self_contact_detection: twice     # once | twice | iterations (then every ..._interval-th)
+  self_contact_detection_interval: 1
+  self_contact_truncation: colour   # colour (Newton's) | own_colour | iteration
+  self_contact_vertex_buffer: 32    # vertex-triangle contacts kept per vertex
+  self_contact_edge_buffer: 64      # edge-edge contacts kept per edge
+  color_bending: true               # graph colouring counts bending neighbours
   contact_ke: 1.0e5
   contact_kd: 10.0
   friction: 0.5
