@@ -76,6 +76,18 @@ def test_drop_crumples_above_the_table(sim):
         assert q[:, 2].min() > -sim.config.cloth.particle_radius, "a particle sank into the table"
         assert q[:, 2].max() < 0.3, "the garment should be lying down after settling"
         assert metrics.coverage(q, g) < 0.85, "a dropped garment should be crumpled"
+        order = metrics.layer_order(g, q, exclude=sim.held_particles()[w])
+        assert order.pairs > 0 and order.crossed == 0, f"layers passed through: {order}"
+
+
+def test_layer_order_check_sees_layers_pass_without_self_contact(top):
+    """The check of the drop above can fail: without self-contact the same drop lets the
+    layers pass through each other."""
+    sim = GarmentSim([top], config=cpu_config(cloth={"self_contact": False}))
+    sim.drop(height=1.0, seed=3, settle=False)
+    sim.step(10)
+    order = metrics.layer_order(top, sim.positions()[0], exclude=sim.held_particles()[0])
+    assert order.crossed > 0, order
 
 
 def test_fold_sleeve_onto_body_keeps_layers_apart(sim, top):
@@ -104,6 +116,8 @@ def test_fold_sleeve_onto_body_keeps_layers_apart(sim, top):
     # VBD's contact is a penalty: under the folded sleeve's weight the layers come a little
     # inside the margin, but never through each other
     assert gap > 0.5 * margin, f"layers {gap * 1000:.1f} mm apart, contact margin {margin} m"
+    order = metrics.layer_order(top, q, exclude=sim.held_particles()[0])
+    assert order.crossed == 0, f"front and back layers passed through: {order}"
     assert metrics.coverage(q, top) < 0.95
 
 
@@ -209,6 +223,10 @@ def test_config_errors():
         SimConfig(fps=0)
     with pytest.raises(ValueError, match=r"self_contact_detection='sometimes'.*'twice'"):
         SimConfig.from_dict({"cloth": {"self_contact_detection": "sometimes"}})
+    with pytest.raises(ValueError, match=r"self_contact_truncation='never'.*'iteration'"):
+        SimConfig.from_dict({"cloth": {"self_contact_truncation": "never"}})
+    with pytest.raises(ValueError, match="self_contact_edge_buffer=0 must be an int >= 1"):
+        SimConfig.from_dict({"cloth": {"self_contact_edge_buffer": 0}})
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
@@ -230,6 +248,8 @@ def test_fling_spreads_a_crumpled_top(top):
     q = sim.positions()[0]
     assert np.all(np.isfinite(q)) and q[:, 2].max() < 0.2, "the garment should have landed"
     assert metrics.coverage(q, top) > before, (before, metrics.coverage(q, top))
+    order = metrics.layer_order(top, q, exclude=sim.held_particles()[0])
+    assert order.crossed == 0, f"layers passed through: {order}"
 
 
 def test_two_arm_pick_place_folds_bottom_up(top):

@@ -1,4 +1,5 @@
-"""Task metrics: SoftGym coverage, mask IoU, keypoint distances, hang check, input errors."""
+"""Task metrics: SoftGym coverage, mask IoU, keypoint distances, hang check, layer order,
+input errors."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from ugm.sim.metrics import (
     coverage_area,
     hang_check,
     keypoint_distances,
+    layer_order,
+    layer_pairs,
     mask_iou,
 )
 
@@ -159,3 +162,42 @@ def test_hang_check_errors():
     pos[3, 1] = np.nan
     with pytest.raises(ValueError, match="positions has NaN"):
         hang_check(pos, rod_radius=0.01, **ROD)
+
+
+def test_layer_order_sees_a_layer_pushed_through_the_other(garment):
+    vertex, _, bary = layer_pairs(garment)
+    assert len(vertex) > 100 and np.all((bary >= 0) & (bary <= 1 + 1e-9))
+    front = garment.layer[vertex] == 1
+    assert 0 < front.sum() < len(vertex), "pairs from both layers"
+    flat = layer_order(garment, garment.vertices)
+    assert flat.crossed == 0 and flat.pairs == flat.total == len(vertex)
+    # the same order in any pose: turned upside down and moved, nothing crossed
+    upside_down = garment.vertices * [1, -1, -1] + [0.3, 0.0, 0.5]
+    assert layer_order(garment, upside_down).crossed == 0
+    # one patch of the front layer pushed 3 mm through the back layer: those pairs cross
+    q = garment.vertices.copy()
+    patch = (garment.layer == 1) & (
+        np.linalg.norm(q[:, :2] - q[vertex[front][0], :2], axis=1) < 0.08
+    )
+    q[patch, 2] = -0.003
+    pushed = layer_order(garment, q)
+    assert 0 < pushed.crossed < pushed.pairs
+    assert layer_order(garment, q, exclude=patch).crossed < pushed.crossed
+    # both layers swapped: every pair crossed
+    swapped = garment.vertices.copy()
+    swapped[:, 2] = garment.layer_gap - swapped[:, 2]
+    res = layer_order(garment, swapped)
+    assert res.crossed == res.pairs == len(vertex)
+    # pairs that moved apart are not checked
+    apart = garment.vertices.copy()
+    apart[garment.layer == 1, 2] += 0.05
+    assert layer_order(garment, apart).pairs == 0
+
+
+def test_layer_order_errors(garment):
+    with pytest.raises(ValueError, match="positions must have"):
+        layer_order(garment, garment.vertices[:-1])
+    with pytest.raises(ValueError, match="max_distance"):
+        layer_order(garment, garment.vertices, max_distance=0.0)
+    with pytest.raises(ValueError, match="exclude"):
+        layer_order(garment, garment.vertices, exclude=np.zeros(3, dtype=bool))

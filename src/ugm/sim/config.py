@@ -28,9 +28,11 @@ class ClothConfig:
         self_contact: VBD vertex-triangle and edge-edge self-contact on.
         self_contact_margin: self-contact interaction distance, m (below the layer gap).
         self_contact_gap: extra self-contact detection distance, m. Newton's VBD never moves a
-            particle more than about 0.42 x (margin + gap) per substep (its penetration-free
-            truncation), so this also caps the cloth's speed at that distance per substep:
-            0.42 x 1.5 cm at 600 substeps/s is 3.8 m/s, enough for a fall from 0.7 m.
+            particle more than 0.425 x (margin + gap) between two self-contact detections (its
+            penetration-free truncation), so this also caps the cloth's speed: with detection
+            ``"twice"`` per substep 2 x 0.425 x 1.5 cm = 12.75 mm per substep, 3.8 m/s at 300
+            substeps/s (measured, docs/benchmarks.md), enough for a fall from 0.75 m; a 3 mm
+            gap caps it at 1.5 m/s.
         self_contact_detection: when in a substep self-contact detection runs: ``"twice"``
             (before and after the solver's initialisation, Newton's default), ``"once"``
             (before it; seen to leave a tangled garment pinned in mid-air after a fling) or
@@ -48,6 +50,9 @@ class ClothConfig:
         self_contact_vertex_buffer, self_contact_edge_buffer: contacts kept per vertex
             (vertex-triangle) and per edge (edge-edge); pairs beyond them are dropped
             silently by Newton's detection, so too small lets layers pass through.
+        self_contact_rebuild_bvh: rebuild the self-contact BVHs from the current positions
+            once per frame (Newton otherwise builds them on the flat state and only refits
+            them, so on a crumpled garment every query visits more of the tree).
         color_bending: graph colouring that counts bending neighbours (Newton's default,
             more colours) or only triangle neighbours (fewer colours, so fewer kernel
             launches per iteration; bending pairs of one colour then update in one pass).
@@ -73,6 +78,7 @@ class ClothConfig:
     self_contact_truncation: str = "colour"
     self_contact_vertex_buffer: int = 32
     self_contact_edge_buffer: int = 64
+    self_contact_rebuild_bvh: bool = False
     color_bending: bool = True
     contact_ke: float = 1.0e5
     contact_kd: float = 10.0
@@ -199,7 +205,8 @@ class SimConfig:
         for name, valid in choices.items():
             if getattr(c, name) not in valid:
                 raise ValueError(
-                    f"sim config cloth.{name}={getattr(c, name)!r}: valid are {', '.join(valid)}"
+                    f"sim config cloth.{name}={getattr(c, name)!r}: valid are "
+                    + ", ".join(repr(v) for v in valid)
                 )
         for name in (
             "self_contact_detection_interval",

@@ -415,9 +415,10 @@ def layer_order(
         garment: the garment, in its flat rest state.
         positions: (V, 3) its particle positions now, metres.
         max_distance: pairs farther than this from their triangle's plane are not checked, m
-            (default: twice the flat state's layer gap; a layer pushed through the other by
-            the solver stays in contact with it, while a coarse triangle spanning a sharp fold
-            can leave a vertex centimetres off its plane on either side).
+            (default: 1.1 x the flat state's layer gap; a layer pushed through the other by the
+            solver stays in contact with it, within the contact margin, while a vertex that
+            went round its triangle's edge, or a coarse triangle spanning a sharp fold, can
+            leave it centimetres off the plane on either side).
         pairs: :func:`layer_pairs` of the garment, if already computed.
         exclude: (V,) bool, vertices whose pairs are not checked (e.g. the particles a
             gripper held, ``GarmentSim.held_particles``: a gripper's pinch moves them as
@@ -427,7 +428,7 @@ def layer_order(
         A :class:`LayerOrder`; the flat state itself has ``crossed == 0``.
     """
     p = _check_garment_positions(positions, garment)
-    limit = 2.0 * garment.layer_gap if max_distance is None else float(max_distance)
+    limit = 1.1 * garment.layer_gap if max_distance is None else float(max_distance)
     if not (np.isfinite(limit) and limit > 0):
         raise ValueError(f"max_distance must be a finite number > 0 m, got {max_distance!r}")
     vertex, tri, _ = layer_pairs(garment) if pairs is None else pairs
@@ -436,7 +437,7 @@ def layer_order(
     signed = ((p[vertex] - corners[:, 0]) * normal).sum(axis=1)  # > 0: outer side
     foot = p[vertex] - signed[:, None] * normal
     bary = _barycentric_3d(foot, corners)
-    checked = (bary >= -0.05).all(axis=1) & (np.abs(signed) <= limit)
+    checked = (bary >= -0.01).all(axis=1) & (np.abs(signed) <= limit)
     if exclude is not None:
         skip = np.asarray(exclude, dtype=bool)
         if skip.shape != (len(p),):

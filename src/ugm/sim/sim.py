@@ -716,6 +716,8 @@ class GarmentSim:
     def _simulate_frame(self, driving: bool) -> None:
         cfg = self.config
         dt = cfg.frame_dt / cfg.substeps
+        if cfg.cloth.self_contact and cfg.cloth.self_contact_rebuild_bvh:
+            self.solver.rebuild_bvh(self._state_0)
         for k in range(cfg.substeps):
             self._state_0.clear_forces()
             if cfg.cloth.air_drag > 0:

@@ -24,6 +24,7 @@ cloth:
   self_contact_truncation: colour   # colour (Newton's) | own_colour | iteration
   self_contact_vertex_buffer: 32    # vertex-triangle contacts kept per vertex
   self_contact_edge_buffer: 64      # edge-edge contacts kept per edge
+  self_contact_rebuild_bvh: false   # rebuild the contact BVHs once per frame (else refit only)
   color_bending: true               # graph colouring counts bending neighbours
   contact_ke: 1.0e5
   contact_kd: 10.0
