@@ -106,12 +106,12 @@ def _kernel_timer(device: str, solver):
             delattr(solver, name)
 
 
-def _crossed(sim: GarmentSim, held: list[np.ndarray]) -> list[int]:
+def _crossed(sim: GarmentSim, held: list[np.ndarray], pairs: list) -> list[int]:
     """Per world, the layer pairs crossed now (``metrics.layer_order``), the pairs of particles
     a gripper held left out (its pinch moves them without the solver)."""
     return [
-        metrics.layer_order(g, q, exclude=h).crossed
-        for g, q, h in zip(sim.garments, sim.positions(), held, strict=True)
+        metrics.layer_order(g, q, exclude=h, pairs=p).crossed
+        for g, q, h, p in zip(sim.garments, sim.positions(), held, pairs, strict=True)
     ]
 
 
@@ -199,7 +199,8 @@ def bench(
     wp.synchronize_device(device)
     drop_s = time.perf_counter() - start
     held = [a | b for a, b in zip(held_before, sim.held_particles(), strict=True)]
-    crossed_at_start = _crossed(sim, held)
+    pairs = [metrics.layer_pairs(g) for g in garments]
+    crossed_at_start = _crossed(sim, held, pairs)
     if save_state is not None:
         arrays = {f"world_{w}": q for w, q in enumerate(sim.positions())}
         save_npz(
@@ -241,7 +242,7 @@ def bench(
         "profiled_frame_ms": profiled_ms,
         "kernels": _kernel_rows(table, profiled_ms),
         "layer_pairs_crossed_at_start": crossed_at_start,
-        "layer_pairs_crossed": _crossed(sim, held),
+        "layer_pairs_crossed": _crossed(sim, held, pairs),
         "diverged": int(sim.diverged.sum()),
     }
     if samples:

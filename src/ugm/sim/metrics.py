@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
+from scipy.spatial import cKDTree
 
 from ugm.garments import Garment
 
@@ -373,15 +374,23 @@ def layer_pairs(garment: Garment) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         tris = np.flatnonzero(face_side & usable_face)
         if len(ids) == 0 or len(tris) == 0:
             continue
-        a, b, c = (v[faces[tris, k], :2] for k in range(3))
-        for chunk in np.array_split(ids, max(1, len(ids) // 256)):
-            bary = _barycentric_2d(v[chunk, :2], a, b, c)  # (n, T, 3)
-            inside = (bary >= -1e-9).all(axis=2)
-            has = inside.any(axis=1)
-            first = inside.argmax(axis=1)
-            out_v.append(chunk[has])
-            out_t.append(tris[first[has]])
-            out_b.append(bary[np.flatnonzero(has), first[has]])
+        # candidates: the triangles with the nearest centroids (flat x, y), then the one that
+        # holds the vertex
+        centroids = v[faces[tris], :2].mean(axis=1)
+        k = min(16, len(tris))
+        _, cand = cKDTree(centroids).query(v[ids, :2], k=k)
+        cand = tris[cand.reshape(len(ids), k)]  # (n, k) face ids
+        corners = v[faces[cand], :2]  # (n, k, 3, 2)
+        bary = _barycentric_2d(
+            v[ids, :2], corners[..., 0, :], corners[..., 1, :], corners[..., 2, :]
+        )
+        inside = (bary >= -1e-9).all(axis=2)
+        has = inside.any(axis=1)
+        first = inside.argmax(axis=1)
+        rows = np.flatnonzero(has)
+        out_v.append(ids[has])
+        out_t.append(cand[rows, first[has]])
+        out_b.append(bary[rows, first[has]])
     if not out_v:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))
     vertex, tri, bary = (np.concatenate(x) for x in (out_v, out_t, out_b))
@@ -474,13 +483,14 @@ def _face_normals_of(corners: np.ndarray) -> np.ndarray:
 
 
 def _barycentric_2d(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """(n, T, 3) barycentric weights of each of the (n, 2) points in each of T triangles."""
-    v0, v1 = b - a, c - a  # (T, 2)
-    den = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
+    """(n, k, 3) barycentric weights of each of the (n, 2) points in each of its k triangles
+    with (n, k, 2) corners ``a``, ``b``, ``c``."""
+    v0, v1 = b - a, c - a
+    den = v0[..., 0] * v1[..., 1] - v1[..., 0] * v0[..., 1]
     den = np.where(np.abs(den) > 1e-18, den, np.inf)
-    d = p[:, None, :] - a[None]  # (n, T, 2)
-    w1 = (d[..., 0] * v1[:, 1] - v1[:, 0] * d[..., 1]) / den
-    w2 = (v0[:, 0] * d[..., 1] - d[..., 0] * v0[:, 1]) / den
+    d = p[:, None, :] - a
+    w1 = (d[..., 0] * v1[..., 1] - v1[..., 0] * d[..., 1]) / den
+    w2 = (v0[..., 0] * d[..., 1] - d[..., 0] * v0[..., 1]) / den
     return np.stack([1.0 - w1 - w2, w1, w2], axis=-1)
 
 
