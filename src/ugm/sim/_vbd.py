@@ -40,6 +40,23 @@ __all__ = ["TRUNCATION_SCHEDULES", "TruncatingVBD"]
 TRUNCATION_SCHEDULES = ("colour", "own_colour", "iteration")
 
 
+@wp.func
+def _cut(
+    i: int,
+    p: wp.vec3,
+    delta: wp.vec3,
+    n: wp.vec3,
+    d: wp.vec3,
+    gamma: float,
+    eps: float,
+    truncation_t_out: wp.array[float],
+):
+    """Particle ``i`` (at ``p``, moving by ``delta``) kept on the ``n`` side of the plane."""
+    t = planar_truncation_t(p, delta, n, d, gamma, eps)
+    if t < 1.0:
+        wp.atomic_min(truncation_t_out, i, t)
+
+
 @wp.kernel
 def _truncate_own_colour(
     pos: wp.array[wp.vec3],
@@ -80,18 +97,10 @@ def _truncate_own_colour(
                         pa0, da0, pa1, da1, pb0, db0, pb1, db1
                     )
                     if valid:
-                        t = planar_truncation_t(pa0, da0, n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, a0, t)
-                        t = planar_truncation_t(pa1, da1, n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, a1, t)
-                        t = planar_truncation_t(pb0, db0, -n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, b0, t)
-                        t = planar_truncation_t(pb1, db1, -n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, b1, t)
+                        _cut(a0, pa0, da0, n, d, gamma, eps, truncation_t_out)
+                        _cut(a1, pa1, da1, n, d, gamma, eps, truncation_t_out)
+                        _cut(b0, pb0, db0, -n, d, gamma, eps, truncation_t_out)
+                        _cut(b1, pb1, db1, -n, d, gamma, eps, truncation_t_out)
             counter += NUM_THREADS_PER_COLLISION_PRIMITIVE
 
     counter = t_id % NUM_THREADS_PER_COLLISION_PRIMITIVE
@@ -116,18 +125,10 @@ def _truncate_own_colour(
                         pv, dv, p1, d1, p2, d2, p3, d3
                     )
                     if valid:
-                        t = planar_truncation_t(pv, dv, n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, v, t)
-                        t = planar_truncation_t(p1, d1, -n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, ta, t)
-                        t = planar_truncation_t(p2, d2, -n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, tb, t)
-                        t = planar_truncation_t(p3, d3, -n, d, gamma, eps)
-                        if t < 1.0:
-                            wp.atomic_min(truncation_t_out, tc, t)
+                        _cut(v, pv, dv, n, d, gamma, eps, truncation_t_out)
+                        _cut(ta, p1, d1, -n, d, gamma, eps, truncation_t_out)
+                        _cut(tb, p2, d2, -n, d, gamma, eps, truncation_t_out)
+                        _cut(tc, p3, d3, -n, d, gamma, eps, truncation_t_out)
             counter += NUM_THREADS_PER_COLLISION_PRIMITIVE
 
 
