@@ -232,7 +232,7 @@ def bench(
         "garments_s": garments_s,
         "build_s": build_s,
         "drop_s": drop_s,
-        "start": "dropped" if state is None else str(state),
+        "start": "dropped" if state is None else state.format(worlds=worlds),
         "drop_valid": drop_valid,
         **_contact_counts(sim),
         "frame_ms": frame_ms,

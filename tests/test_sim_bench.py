@@ -1,0 +1,26 @@
+"""``python -m ugm.sim.bench`` (``make bench-sim``) on the CPU: a tiny top, a few frames."""
+
+from __future__ import annotations
+
+import json
+
+from ugm.sim import bench
+
+
+def test_bench_prints_the_kernel_table_and_writes_rows(tmp_path, capsys):
+    out, state = tmp_path / "bench.json", tmp_path / "start_{worlds}.npz"
+    args = ["--device", "cpu", "--profile", "cpu", "--resolution", "tiny", "--frames", "1"]
+    bench.main([*args, "--drop-height", "0.05", "--save-state", str(state), "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert "| kernel / phase | launches | wall ms per frame | share |" in printed
+    assert "`solve_elasticity`" in printed and "phase: self-contact detection" in printed
+    (row,) = json.loads(out.read_text())
+    assert row["worlds"] == 1 and row["substeps"] == 10 and row["iterations"] == 4
+    assert row["frame_ms"] > 0 and row["build_s"] > 0 and row["diverged"] == 0
+    assert row["vertex_triangle_contacts"] > 0 and row["layer_pairs_crossed"] == [0]
+    names = {k["name"] for k in row["kernels"]}
+    assert {"solve_elasticity", "edge_colliding_edges_detection_kernel"} <= names
+    # a second run starts from the saved state, with a knob changed
+    bench.main([*args, "--state", str(state), "--out", str(out), "--set", "iterations=2"])
+    (row,) = json.loads(out.read_text())
+    assert row["iterations"] == 2 and row["start"].endswith("start_1.npz")
