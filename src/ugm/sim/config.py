@@ -216,6 +216,11 @@ class SimConfig:
             value = getattr(c, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"sim config cloth.{name}={value!r} must be an int >= 1")
+        for name in ("self_contact", "self_contact_rebuild_bvh", "color_bending"):
+            if not isinstance(getattr(c, name), bool):
+                raise ValueError(
+                    f"sim config cloth.{name}={getattr(c, name)!r} must be true or false"
+                )
         if c.self_contact_gap < 0:
             raise ValueError(
                 f"sim config cloth.self_contact_gap={c.self_contact_gap!r} must be >= 0"
