@@ -52,6 +52,12 @@ def test_smoke_run_makes_every_output(smoke_run):
     assert metrics["ours/object_dense/queries"] > metrics["ours/object/queries"]
     # even a dozen steps beat the untrained network on held-out garments
     assert metrics["ours/all/mean_error_cm"] < metrics["untrained/all/mean_error_cm"]
+    # the same measurement on the training garments, for the generalisation gap
+    on_train = json.loads((run_dir / "train_metrics.json").read_text())
+    assert on_train == out["train_metrics"] and on_train["ours/deform/queries"] > 0
+    # on other garments than the test's (a dozen steps are too few for ours to beat untrained
+    # on both; the smoke run measured 19.5 vs 19.1 cm there)
+    assert on_train["geometric/all/mean_error_cm"] != metrics["geometric/all/mean_error_cm"]
     assert list((run_dir / "wandb").glob("offline-run-*/run-*.wandb"))
     assert (run_dir / "csv" / "version_0" / "metrics.csv").is_file()
 

@@ -192,14 +192,44 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         config=config,
         wandb_mode=cfg.logger.wandb.mode,
     )
+    train_metrics = generalisation_gap(learner, data, pairs, run_dir, cfg)
     picture = run_dir / "correspondence.png"
     return {
         **out,
         "ckpt": str(model_path),
         "metrics": metrics,
+        "train_metrics": train_metrics,
         "picture": str(picture),
         "learning_curve": str(run_dir / "learning_curve.png"),
     }
+
+
+def generalisation_gap(learner, data, pairs, run_dir: Path, cfg: DictConfig) -> dict:
+    """The final measurement again on pairs of the *training* garments
+    (``trainer.eval_train_pairs`` of them; 0 skips it), written to ``train_metrics.json`` and
+    logged beside the test table: a network far better on its training garments than on new
+    ones is short of data, not of training."""
+    import torch
+
+    from ugm._atomic import write_json
+    from ugm.learn.evaluate import evaluate_correspondence, metrics_table
+
+    n_pairs = int(cfg.trainer.get("eval_train_pairs", 0) or 0)
+    if n_pairs <= 0:
+        return {}
+    metrics = evaluate_correspondence(
+        learner.model,
+        data.load("train"),
+        pairs,
+        n_pairs=n_pairs,
+        seed=cfg.seed,
+        device="cuda" if torch.cuda.is_available() else "cpu",
+    )
+    write_json(run_dir / "train_metrics.json", metrics)
+    log.info(
+        "correspondence on %d pairs of the training garments:\n%s", n_pairs, metrics_table(metrics)
+    )
+    return metrics
 
 
 def main() -> None:

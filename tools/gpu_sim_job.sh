@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# GPU job for issue 10: the simulator's speed and per-kernel time, Newton's truncation
+# schedule against the fast one, from the same crumpled states.
+# On the device machine, after the wheel parts are assembled into /tmp/site (DEVELOPERS.md):
+#   bash tools/gpu_sim_job.sh            # 1 and 64 default tops, ~4-5 min on an H100
+#   WORLDS="1 16" bash tools/gpu_sim_job.sh
+# $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
+set -uo pipefail
+export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
+WORLDS=${WORLDS:-1 64}
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
+bench() {  # name, extra bench arguments...
+  local name=$1; shift
+  python3 -m ugm.sim.bench --device cuda:0 --frames 5 --drop-height 0.3 --out $OUT/$name.json "$@" \
+    > $OUT/$name.log 2>&1
+  echo "$name: rc=$?" >> $OUT/gpu.txt
+}
+bench newton --worlds $WORLDS --save-state /tmp/start_{worlds}.npz
+bench fast --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+  --set cloth.self_contact_truncation=iteration cloth.color_bending=false
+bench own_colour --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+  --set cloth.self_contact_truncation=own_colour
+cat $OUT/gpu.txt
