@@ -1,10 +1,11 @@
 """Issue 11's fling probe: one tiny top (sim=cpu), a RAND state (random_deform(3, seed)), one
 fling by a keypoint pair; prints coverage before and after and the fling's measurements.
 
-    .venv/bin/python tools/fling_probe.py SEED TRUNCATION FLING_SPEED [PAIR]
+    .venv/bin/python tools/fling_probe.py SEED TRUNCATION FLING_SPEED [PAIR [KEY=VALUE ...]]
     .venv/bin/python tools/fling_probe.py 2 colour 0.3 hem_corner
 TRUNCATION: cloth.self_contact_truncation (colour, own_colour, iteration); PAIR: a keypoint
-name without left_/right_ (sleeve_end, shoulder, hem_corner, ...)."""
+name without left_/right_ (sleeve_end, shoulder, hem_corner, ...); KEY=VALUE: sim overrides
+(e.g. cloth.friction=0.1)."""
 
 import json
 import sys
@@ -21,7 +22,7 @@ from ugm.sim.sim import GarmentSim
 
 seed, schedule, speed = int(sys.argv[1]), sys.argv[2], float(sys.argv[3])
 pair = sys.argv[4] if len(sys.argv) > 4 else "sleeve_end"
-cfg = conf.compose("train", ["sim=cpu"])
+cfg = conf.compose("train", ["sim=cpu", *(f"sim.{kv}" for kv in sys.argv[5:])])
 sim_dict = OmegaConf.to_container(cfg.sim, resolve=True)
 sim_dict["cloth"]["self_contact_truncation"] = schedule
 sim_dict["gripper"]["fling_speed"] = speed
@@ -41,7 +42,7 @@ print(
             "seed": seed,
             "schedule": schedule,
             "fling_speed": speed,
-            "pair": pair,
+            "pair": pair, "overrides": sys.argv[5:],
             "before": round(before, 3),
             "after": round(after, 3),
             "valid": r.valid,
