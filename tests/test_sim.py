@@ -226,9 +226,24 @@ def test_config_errors():
         SimConfig.from_dict({"cloth": {"self_contact_truncation": "never"}})
     with pytest.raises(ValueError, match="self_contact_edge_buffer=0 must be an int >= 1"):
         SimConfig.from_dict({"cloth": {"self_contact_edge_buffer": 0}})
+    with pytest.raises(ValueError, match=r"self_friction=1.5 in \[0, 2 x friction\]"):
+        SimConfig.from_dict({"cloth": {"friction": 0.5, "self_friction": 1.5}})
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
+
+
+def test_self_friction_leaves_table_friction(top):
+    """Cloth-cloth friction of its own: the table's (Newton's mean of the cloth's and the
+    shape's coefficients) stays ``friction``."""
+    plain = GarmentSim([top], config=cpu_config())
+    own = GarmentSim([top], config=cpu_config(cloth={"self_friction": 0.1}))
+    friction = plain.config.cloth.friction
+    assert plain.model.soft_contact_mu == pytest.approx(friction)
+    assert own.model.soft_contact_mu == pytest.approx(0.1)
+    for sim in (plain, own):
+        shape_mu = sim.model.shape_material_mu.numpy()
+        assert (shape_mu + sim.model.soft_contact_mu) / 2 == pytest.approx(friction)
 
 
 def test_fling_spreads_a_crumpled_top(top):

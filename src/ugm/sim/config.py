@@ -57,6 +57,11 @@ class ClothConfig:
             more colours) or only triangle neighbours (fewer colours, so fewer kernel
             launches per iteration; bending pairs of one colour then update in one pass).
         contact_ke, contact_kd, friction: cloth-table, cloth-rack and self-contact response.
+        self_friction: friction between touching cloth (self-contact) where it should differ
+            from ``friction``, which then stays the cloth-table and cloth-rack coefficient;
+            None: ``friction`` everywhere. Newton averages the cloth's coefficient with the
+            shape's for cloth-shape contact, so the shapes get ``2 friction - self_friction``
+            (at most ``2 friction``).
         air_drag: quadratic air drag on each triangle against its normal, 1/m: the cloth
             decelerates by ``air_drag x v_n^2`` (``v_n`` its speed along its normal, m/s),
             i.e. ``rho_air x C_d / (2 x mass per area)``; about 2-5 for cotton (1.2 kg/m^3,
@@ -83,6 +88,7 @@ class ClothConfig:
     contact_ke: float = 1.0e5
     contact_kd: float = 10.0
     friction: float = 0.5
+    self_friction: float | None = None
     air_drag: float = 0.0
 
 
@@ -202,6 +208,13 @@ class SimConfig:
             "self_contact_detection": ("once", "twice", "iterations"),
             "self_contact_truncation": ("colour", "own_colour", "iteration"),
         }
+        if c.friction < 0 or (
+            c.self_friction is not None and not 0 <= c.self_friction <= 2 * c.friction
+        ):
+            raise ValueError(
+                f"sim config cloth.friction={c.friction!r} must be >= 0 and "
+                f"cloth.self_friction={c.self_friction!r} in [0, 2 x friction] (or null)"
+            )
         for name, valid in choices.items():
             if getattr(c, name) not in valid:
                 raise ValueError(

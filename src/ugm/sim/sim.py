@@ -104,7 +104,10 @@ class GarmentSim:
         c = cfg.cloth
         builder.default_shape_cfg.ke = c.contact_ke
         builder.default_shape_cfg.kd = c.contact_kd
-        builder.default_shape_cfg.mu = c.friction
+        # cloth-shape friction is Newton's mean of the cloth's and the shape's coefficients;
+        # self-contact uses the cloth's alone
+        self_friction = c.friction if c.self_friction is None else c.self_friction
+        builder.default_shape_cfg.mu = 2 * c.friction - self_friction
         for w, g in enumerate(self.garments):
             builder.begin_world()
             pts = self._scene_rest[self._starts[w] : self._starts[w + 1]]
@@ -131,7 +134,7 @@ class GarmentSim:
         self.model = builder.finalize(device=self.device)
         self.model.soft_contact_ke = c.contact_ke
         self.model.soft_contact_kd = c.contact_kd
-        self.model.soft_contact_mu = c.friction
+        self.model.soft_contact_mu = self_friction
         self.model.edge_rest_angle.zero_()  # the flat state is the bending rest shape
         pipeline = newton.CollisionPipeline(self.model, soft_contact_gap=c.particle_radius * S)
         self.solver = TruncatingVBD(

@@ -28,7 +28,8 @@ cloth:
   color_bending: true               # graph colouring counts bending neighbours
   contact_ke: 1.0e5
   contact_kd: 10.0
-  friction: 0.5
+  friction: 0.5        # cloth-table, cloth-rack and (unless self_friction) cloth-cloth
+  self_friction: null  # cloth-cloth friction where it differs from friction
   air_drag: 0.0        # 1/m: quadratic drag against each triangle's normal (0: none)
 gripper:
   grasp_radius: 0.025
