@@ -181,6 +181,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         "ablation": ablation_name(phase_names),
         "split": "test",
     }
+    device = "cuda" if torch.cuda.is_available() else "cpu"
     metrics = report_correspondence(
         learner.model,
         data.load("test"),
@@ -188,11 +189,13 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         run_dir,
         n_pairs=t.eval_pairs,
         seed=cfg.seed,
-        device="cuda" if torch.cuda.is_available() else "cpu",
+        device=device,
         config=config,
         wandb_mode=cfg.logger.wandb.mode,
     )
-    train_metrics = generalisation_gap(learner, data, pairs, run_dir, cfg)
+    train_metrics = generalisation_gap(
+        learner, datamodule.shards["train"], pairs, run_dir, cfg, device=device
+    )
     picture = run_dir / "correspondence.png"
     return {
         **out,
@@ -204,13 +207,13 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     }
 
 
-def generalisation_gap(learner, data, pairs, run_dir: Path, cfg: DictConfig) -> dict:
+def generalisation_gap(
+    learner, shards: list, pairs, run_dir: Path, cfg: DictConfig, *, device: str
+) -> dict:
     """The final measurement again on pairs of the *training* garments
     (``trainer.eval_train_pairs`` of them; 0 skips it), written to ``train_metrics.json`` and
     logged beside the test table: a network far better on its training garments than on new
     ones is short of data, not of training."""
-    import torch
-
     from ugm._atomic import write_json
     from ugm.learn.evaluate import evaluate_correspondence, metrics_table
 
@@ -218,12 +221,7 @@ def generalisation_gap(learner, data, pairs, run_dir: Path, cfg: DictConfig) -> 
     if n_pairs <= 0:
         return {}
     metrics = evaluate_correspondence(
-        learner.model,
-        data.load("train"),
-        pairs,
-        n_pairs=n_pairs,
-        seed=cfg.seed,
-        device="cuda" if torch.cuda.is_available() else "cpu",
+        learner.model, shards, pairs, n_pairs=n_pairs, seed=cfg.seed, device=device
     )
     write_json(run_dir / "train_metrics.json", metrics)
     log.info(

@@ -191,9 +191,8 @@ def far_negatives(
 
 def make_pair(a: View, b: View, kind: int, config: PairConfig, rng: np.random.Generator) -> dict:
     """One training pair as arrays: the two clouds, their flat points and template coordinates,
-    ``positives`` index
-    pairs (``positive_valid`` False where the pair has none at all), ``negatives`` per positive.
-    """
+    ``positives`` index pairs (``positive_valid`` False where the pair has none at all),
+    ``negatives`` per positive."""
     if kind == DEFORM:
         ia, ib = deformation_matches(a, b, config.match_tolerance)
     else:
