@@ -4,13 +4,17 @@
 # On the device machine, after the wheel parts are assembled into /tmp/site (DEVELOPERS.md):
 #   bash tools/gpu_sim_job.sh            # 1 and 64 default tops, ~4-5 min on an H100
 #   WORLDS="1 16" bash tools/gpu_sim_job.sh
+#   JOBS=newton bash tools/gpu_sim_job.sh; JOBS="fast own_colour" bash tools/gpu_sim_job.sh
+#     # (fast and own_colour start from the states newton saved)
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
 WORLDS=${WORLDS:-1 64}
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/gpu.txt
+JOBS=" ${JOBS:-newton fast own_colour} "
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
+  [[ $JOBS == *" $name "* ]] || return 0
   python3 -m ugm.sim.bench --device cuda:0 --frames 5 --drop-height 0.3 --out $OUT/$name.json "$@" \
     > $OUT/$name.log 2>&1
   echo "$name: rc=$?" >> $OUT/gpu.txt
