@@ -4,6 +4,8 @@
 #   bash tools/gpu_corr_job.sh full dense wo_cd          # one after another (~6 min each, H200)
 #   PARALLEL=1 STEPS=1000 bash tools/gpu_corr_job.sh dense dense_yaw
 #     # the first makes the self-play data, then all train at once on the one GPU
+#   EXTRA="data.garments.train=196 data.selfplay.worlds=208" bash tools/gpu_corr_job.sh dense
+#     # EXTRA: overrides for every job (here 208 tiny tops in one simulator of 208 worlds)
 # $OUT gets each run's log and metrics (held-out test pairs, and the same on training garments,
 # so the generalisation gap shows), the first run's pictures, and table.txt the summary.
 set -uo pipefail
@@ -49,7 +51,7 @@ PY
 train() {  # name
   local name=$1 run=$R/outputs/$1 t0=$(date +%s)
   python3 -m ugm.train category=tops experiment=${EXPERIMENT:-gpu_quick} logger.wandb.mode=disabled \
-    paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS} $(overrides $name) \
+    paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS} ${EXTRA:-} $(overrides $name) \
     > $OUT/$name.log 2>&1
   local rc=$? t1=$(date +%s)
   cp $run/metrics.json $OUT/${name}_metrics.json 2>/dev/null
@@ -59,7 +61,8 @@ train() {  # name
   [ -n "$ckpt" ] && python3 -m ugm.learn.evaluate ckpt=$ckpt split=train device=${EVAL_DEVICE:-cuda} \
     wandb_mode=disabled paths.root_dir=$R hydra.run.dir=$run/on_train \
     > $OUT/${name}_train.log 2>&1
-  { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)"
+  { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)" \
+      "$(grep -oE 'self-play: 100%[^]]*]' $OUT/$name.log | tail -1)"
     summary $OUT/${name}_metrics.json test
     summary $run/on_train/metrics.json train; } > $OUT/$name.txt
 }
