@@ -6,6 +6,9 @@
 #     # the first makes the self-play data, then all train at once on the one GPU
 #   EXTRA="data.garments.train=196 data.selfplay.worlds=208" bash tools/gpu_corr_job.sh dense
 #     # EXTRA: overrides for every job (here 208 tiny tops in one simulator of 208 worlds)
+#   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
+#     # also measures every checkpoint on the imported garments in that directory (ugm-import
+#     # --out DIR; their self-play shards are made once, on the GPU)
 # $OUT gets each run's log and metrics (held-out test pairs, and the same on training garments,
 # so the generalisation gap shows), the first run's pictures, and table.txt the summary.
 set -uo pipefail
@@ -61,10 +64,26 @@ train() {  # name
   [ -n "$ckpt" ] && python3 -m ugm.learn.evaluate ckpt=$ckpt split=train device=${EVAL_DEVICE:-cuda} \
     wandb_mode=disabled paths.root_dir=$R hydra.run.dir=$run/on_train \
     > $OUT/${name}_train.log 2>&1
+  if [ -n "${IMPORTED:-}" ] && [ -n "$ckpt" ]; then
+    imported $name $ckpt
+  fi
   { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)" \
       "$(grep -oE 'self-play: 100%[^]]*]' $OUT/$name.log | tail -1)"
     summary $OUT/${name}_metrics.json test
-    summary $run/on_train/metrics.json train; } > $OUT/$name.txt
+    summary $run/on_train/metrics.json train
+    [ -n "${IMPORTED:-}" ] && summary $run/on_imported/metrics.json imported; } > $OUT/$name.txt
+}
+
+imported() {  # name, ckpt: the checkpoint on the imported garments' self-play shards
+  local run=$R/outputs/$1 sp=$R/imported
+  if [ ! -d $sp/done ]; then
+    python3 -m ugm.data.generate category=tops experiment=${EXPERIMENT:-gpu_quick} \
+      data.garments.train=0 data.garments.val=0 data.garments.source=$PWD/$IMPORTED \
+      paths.root_dir=$sp hydra.run.dir=$sp/run > $OUT/imported_selfplay.log 2>&1 && mkdir -p $sp/done
+  fi
+  python3 -m ugm.learn.evaluate ckpt=$2 device=${EVAL_DEVICE:-cuda} wandb_mode=disabled \
+    selfplay_dir=$(dirname $(ls -d $sp/data/selfplay/*/test | head -1)) paths.root_dir=$R \
+    hydra.run.dir=$run/on_imported > $OUT/${1}_imported.log 2>&1
 }
 
 if [ "${PARALLEL:-0}" = 1 ] && [ $# -gt 1 ]; then
