@@ -233,6 +233,44 @@ def test_config_errors():
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
 
 
+def test_contact_filter_is_newtons_ring_filter(two_worlds):
+    """The sparse-product filter the simulator gives its detector is exactly the list Newton's
+    own loops build (ring threshold 2), across two worlds of different garments."""
+    from newton._src.geometry import tri_mesh_collision as tmc
+
+    model = two_worlds.model
+    adjacency = model.soft_mesh_adjacency.init_vertex_adjacency(model.particle_count)
+    v_edges, v_edge_offsets, v_tris, v_tri_offsets = (
+        tmc._as_numpy(a)
+        for a in (
+            adjacency.v_adj_edges,
+            adjacency.v_adj_edges_offsets,
+            adjacency.v_adj_tris,
+            adjacency.v_adj_tris_offsets,
+        )
+    )
+    edges = model.edge_indices.numpy()
+    newtons = (
+        *tmc.set_to_csr(
+            tmc.build_vertex_n_ring_tris_collision_filter(
+                2, model.particle_count, edges, v_edges, v_edge_offsets, v_tris, v_tri_offsets
+            )
+        ),
+        *tmc.set_to_csr(
+            tmc.build_edge_n_ring_edge_collision_filter(2, edges, v_edges, v_edge_offsets)
+        ),
+    )
+    detector = two_worlds.solver.collision_pipeline._ensure_soft_self_contact_detector()
+    ours = (
+        detector.vertex_triangle_filtering_list,
+        detector.vertex_triangle_filtering_list_offsets,
+        detector.edge_filtering_list,
+        detector.edge_filtering_list_offsets,
+    )
+    for got, want in zip(ours, newtons, strict=True):
+        np.testing.assert_array_equal(got.numpy(), want)
+
+
 def test_self_friction_leaves_table_friction(top):
     """Cloth-cloth friction of its own: the table's (Newton's mean of the cloth's and the
     shape's coefficients) stays ``friction``."""

@@ -35,6 +35,8 @@ from newton._src.solvers.vbd.particle_vbd_kernels import (
 )
 from newton._src.solvers.vbd.rigid_vbd_kernels import planar_truncation_t
 
+from ugm.sim._contact_filter import n_ring_contact_filters
+
 __all__ = ["TRUNCATION_SCHEDULES", "TruncatingVBD"]
 
 TRUNCATION_SCHEDULES = ("colour", "own_colour", "iteration")
@@ -141,10 +143,35 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             raise ValueError(
                 f"truncation={truncation!r}: valid are {', '.join(TRUNCATION_SCHEDULES)}"
             )
+        # Newton's ring-2 contact filter, built here with sparse products (its own Python loops
+        # were most of a build): the detector is made without one, then given these lists.
+        self_contact = kwargs.get("particle_enable_self_contact", True)
+        ring_filter = (
+            self_contact and kwargs.get("particle_topological_contact_filter_threshold", 2) == 2
+        )
+        if ring_filter:
+            kwargs["particle_topological_contact_filter_threshold"] = 0
         super().__init__(model, **kwargs)
+        if ring_filter:
+            self._set_ring_filter(kwargs.get("collision_pipeline"))
         self.truncation = truncation
         self._color = -1  # the colour whose solve just ran; -1 outside the colour loop
         self._ones = wp.ones(model.particle_count, dtype=float, device=self.device)
+
+    def _set_ring_filter(self, pipeline) -> None:
+        detector = (
+            pipeline._ensure_soft_self_contact_detector()
+            if pipeline is not None
+            else self.trimesh_collision_detector
+        )
+        lists = n_ring_contact_filters(
+            self.model.edge_indices.numpy()[:, 2:4],
+            self.model.tri_indices.numpy(),
+            self.model.particle_count,
+        )
+        detector.set_collision_filter_list(
+            *(wp.array(a, dtype=wp.int32, device=self.device) for a in lists)
+        )
 
     def _solve_particle_iteration(self, state_in, state_out, contacts, dt):
         self._color = 0
