@@ -100,18 +100,20 @@ class GarmentSim:
             ]
         ).astype(np.float32)
 
-        builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
         c = cfg.cloth
-        builder.default_shape_cfg.ke = c.contact_ke
-        builder.default_shape_cfg.kd = c.contact_kd
         # cloth-shape friction is Newton's mean of the cloth's and the shape's coefficients;
         # self-contact uses the cloth's alone
         self_friction = c.friction if c.self_friction is None else c.self_friction
-        builder.default_shape_cfg.mu = 2 * c.friction - self_friction
+        builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
         for w, g in enumerate(self.garments):
-            builder.begin_world()
+            # one builder per world, coloured on its own (a world's particles never touch
+            # another's): Newton merges the colour groups, in time linear in the worlds
+            world = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
+            world.default_shape_cfg.ke = c.contact_ke
+            world.default_shape_cfg.kd = c.contact_kd
+            world.default_shape_cfg.mu = 2 * c.friction - self_friction
             pts = self._scene_rest[self._starts[w] : self._starts[w + 1]]
-            builder.add_cloth_mesh(
+            world.add_cloth_mesh(
                 pos=wp.vec3(0.0, 0.0, 0.0),
                 rot=wp.quat_identity(),
                 scale=1.0,
@@ -127,10 +129,13 @@ class GarmentSim:
                 particle_radius=c.particle_radius * S,
             )
             if cfg.rack is not None:
-                self._add_rack(builder, self.world_offsets[w])
-            builder.end_world()
+                self._add_rack(world, self.world_offsets[w])
+            world.color(include_bending=c.color_bending)
+            builder.add_world(world)
+        builder.default_shape_cfg.ke = c.contact_ke
+        builder.default_shape_cfg.kd = c.contact_kd
+        builder.default_shape_cfg.mu = 2 * c.friction - self_friction
         builder.add_ground_plane()
-        builder.color(include_bending=c.color_bending)
         self.model = builder.finalize(device=self.device)
         self.model.soft_contact_ke = c.contact_ke
         self.model.soft_contact_kd = c.contact_kd
