@@ -6,6 +6,7 @@
 #     # the first makes the self-play data, then all train at once on the one GPU
 #   EXTRA="data.garments.train=196 data.selfplay.worlds=208" bash tools/gpu_corr_job.sh dense
 #     # EXTRA: overrides for every job (here 208 tiny tops in one simulator of 208 worlds)
+#   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
 #     # --out DIR; their self-play shards are made once, on the GPU)
@@ -61,7 +62,7 @@ train() {  # name
   [ -e $OUT/learning_curve.png ] || cp $run/learning_curve.png $run/correspondence.png $OUT/ 2>/dev/null
   # the same measurement on training garments: how much of the error is generalisation
   local ckpt=$(ls $run/*.ckpt 2>/dev/null | head -1)
-  [ -n "$ckpt" ] && python3 -m ugm.learn.evaluate ckpt=$ckpt split=train device=${EVAL_DEVICE:-cuda} \
+  [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && python3 -m ugm.learn.evaluate ckpt=$ckpt split=train device=${EVAL_DEVICE:-cuda} \
     wandb_mode=disabled paths.root_dir=$R hydra.run.dir=$run/on_train \
     > $OUT/${name}_train.log 2>&1
   if [ -n "${IMPORTED:-}" ] && [ -n "$ckpt" ]; then
