@@ -271,6 +271,42 @@ def test_contact_filter_is_newtons_ring_filter(two_worlds):
         np.testing.assert_array_equal(got.numpy(), want)
 
 
+def test_worlds_are_coloured_apart_and_validly(two_worlds, sim):
+    """Each world is coloured on its own builder: no triangle or bending edge joins two
+    particles of one colour, every particle has a colour, and a single world's colouring is
+    what Newton's ``ModelBuilder.color`` gives the same mesh."""
+    import newton
+    import warp as wp
+
+    model = two_worlds.model
+    colours = model.particle_colors.numpy()
+    tris = model.tri_indices.numpy()
+    edges = model.edge_indices.numpy()
+    joined = np.concatenate(
+        [tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [0, 2]], edges[(edges >= 0).all(1)][:, :2]]
+    )
+    assert (colours[joined[:, 0]] != colours[joined[:, 1]]).all()
+    grouped = np.sort(np.concatenate([g.numpy() for g in model.particle_color_groups]))
+    np.testing.assert_array_equal(grouped, np.arange(model.particle_count))
+
+    one = newton.ModelBuilder()
+    garment_model = sim.model
+    one.add_cloth_mesh(
+        pos=wp.vec3(0.0, 0.0, 0.0),
+        rot=wp.quat_identity(),
+        scale=1.0,
+        vel=wp.vec3(0.0, 0.0, 0.0),
+        vertices=[wp.vec3(*p) for p in garment_model.particle_q.numpy()],
+        indices=garment_model.tri_indices.numpy().ravel().tolist(),
+        density=1.0,
+    )
+    one.color(include_bending=sim.config.cloth.color_bending)
+    newtons = np.empty(garment_model.particle_count, dtype=int)
+    for colour, group in enumerate(one.particle_color_groups):
+        newtons[group] = colour
+    np.testing.assert_array_equal(garment_model.particle_colors.numpy(), newtons)
+
+
 def test_self_friction_leaves_table_friction(top):
     """Cloth-cloth friction of its own: the table's (Newton's mean of the cloth's and the
     shape's coefficients) stays ``friction``."""
