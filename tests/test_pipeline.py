@@ -31,6 +31,33 @@ def test_unknown_category_is_a_clear_error():
         compose_train("category=jacket")
 
 
+def test_console_script_runner_passes_the_run_dir_and_exits_2_on_bad_input(
+    tmp_path, monkeypatch, capfd
+):
+    from ugm import conf
+
+    seen = []
+    monkeypatch.setattr(sys, "argv", ["ugm-x", f"hydra.run.dir={tmp_path / 'run'}", "seed=7"])
+    conf.run("train", lambda cfg, run_dir: seen.append((cfg.seed, run_dir)))
+    assert seen == [(7, tmp_path / "run")]
+
+    def bad(cfg, run_dir):
+        raise FileNotFoundError("ckpt=/nowhere.ckpt: no such file")
+
+    with pytest.raises(SystemExit) as exit_info:
+        conf.run("train", bad)
+    assert exit_info.value.code == 2
+    assert "ERROR] - ckpt=/nowhere.ckpt: no such file" in capfd.readouterr().out  # Hydra's log
+
+    def broken(cfg, run_dir):  # a bug is not bad input: Hydra reports it, status 1
+        raise KeyError("a bug")
+
+    with pytest.raises(SystemExit) as exit_info:
+        conf.run("train", broken)
+    assert exit_info.value.code == 1
+    assert "KeyError: 'a bug'" in capfd.readouterr().err
+
+
 def test_smoke_run_makes_every_output(smoke_run):
     _, cfg, run_dir, out = smoke_run
     assert (run_dir / "garments.png").stat().st_size > 10_000

@@ -19,7 +19,6 @@ import json
 import logging
 from pathlib import Path
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
 log = logging.getLogger("ugm.train")
@@ -230,16 +229,15 @@ def generalisation_gap(
     return metrics
 
 
+def _train(cfg: DictConfig, run_dir: Path) -> None:
+    log.info("ugm-train %s, run directory %s", cfg.category.name, run_dir)
+    run(cfg, run_dir)
+
+
 def main() -> None:
     from ugm import conf
 
-    @conf.main("train")
-    def _main(cfg: DictConfig) -> None:
-        run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
-        log.info("ugm-train %s, run directory %s", cfg.category.name, run_dir)
-        run(cfg, run_dir)
-
-    _main()
+    conf.run("train", _train)
 
 
 if __name__ == "__main__":

@@ -45,7 +45,15 @@ def actor_from_config(cfg: DictConfig):
 
 def act(cfg: DictConfig, out_dir: str | Path):
     """Runs ``ugm-act`` on ``cfg``; returns the :class:`ugm.act.Actions` and the paths of
-    ``actions.json`` and ``actions.png`` (in ``cfg.out`` or ``out_dir``)."""
+    ``actions.json`` and ``actions.png`` (in ``cfg.out`` or ``out_dir``).
+
+    Raises:
+        FileNotFoundError: the cloud, the checkpoint or the camera file does not exist (checked
+            before any demonstration is recorded).
+    """
+    for key in ("cloud", "ckpt", "camera"):
+        if cfg.get(key) and not Path(cfg[key]).is_file():
+            raise FileNotFoundError(f"{key}={cfg[key]}: no such file")
     actor = actor_from_config(cfg)
     actions = actor.act(cfg.cloud, camera=cfg.get("camera"), units=cfg.units, stage=cfg.stage)
     out = Path(cfg.out) if cfg.get("out") else Path(out_dir)
@@ -53,30 +61,21 @@ def act(cfg: DictConfig, out_dir: str | Path):
     return actions, path, picture
 
 
-def main() -> None:
-    import hydra
+def _act(cfg: DictConfig, run_dir: Path) -> None:
+    actions, path, picture = act(cfg, run_dir)
+    for stage in actions.stages:
+        chosen = ", ".join(
+            f"{n} {stage.points[i].round(3).tolist()} ({stage.scores[i]:.2f})"
+            for i, n in enumerate(stage.point_names)
+        )
+        print(f"{stage.name}: {stage.primitive.name}: {chosen}")
+    print(f"wrote {path} and {picture}")
 
+
+def main() -> None:
     from ugm import conf
 
-    @conf.main("act")
-    def _main(cfg: DictConfig) -> None:
-        from ugm.act import CloudError
-
-        run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
-        try:
-            actions, path, picture = act(cfg, run_dir)
-        except (CloudError, ValueError, FileNotFoundError) as err:
-            log.error("%s", err)
-            raise SystemExit(2) from err
-        for stage in actions.stages:
-            chosen = ", ".join(
-                f"{n} {stage.points[i].round(3).tolist()} ({stage.scores[i]:.2f})"
-                for i, n in enumerate(stage.point_names)
-            )
-            print(f"{stage.name}: {stage.primitive.name}: {chosen}")
-        print(f"wrote {path} and {picture}")
-
-    _main()
+    conf.run("act", _act)  # CloudError is a ValueError
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 
     @ugm.conf.main("train")                        # hydra.main over these configs
     def _main(cfg): ...
+    ugm.conf.run("evaluate", job)                  # a console script: job(cfg, run_dir)
     cfg = ugm.conf.compose("evaluate", ["task=fold", "strategy=thirds"])   # from Python
 
 Runs write under the current directory (``paths.root_dir``: ``UGM_ROOT`` or ``.``), never here.
@@ -15,10 +16,12 @@ options but never replaces ugm's.
 
 from __future__ import annotations
 
+import logging
 import os
+from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["CONF_DIR", "CONF_GROUP", "CONF_PACKAGE", "compose", "config_path", "main"]
+__all__ = ["CONF_DIR", "CONF_GROUP", "CONF_PACKAGE", "compose", "config_path", "main", "run"]
 
 CONF_PACKAGE = "ugm.conf"
 """The package holding ugm's configs (``pkg://ugm.conf``)."""
@@ -51,6 +54,30 @@ def main(config_name: str):
     import hydra
 
     return hydra.main(config_path=config_path(), config_name=config_name, version_base=VERSION_BASE)
+
+
+def run(
+    config_name: str,
+    job: Callable,
+    *,
+    errors: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError),
+) -> None:
+    """A console script over the config ``config_name``: Hydra composes the command line and
+    makes the run directory, then ``job(cfg, run_dir)`` runs. An error of a type in ``errors``
+    (bad input: its message names the input and what is wrong) is logged without a traceback
+    and exits with status 2."""
+    import hydra
+
+    @main(config_name)
+    def _main(cfg) -> None:
+        run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
+        try:
+            job(cfg, run_dir)
+        except errors as err:
+            logging.getLogger("ugm").error("%s", err)
+            raise SystemExit(2) from err
+
+    _main()
 
 
 def compose(config_name: str, overrides: list[str] | tuple[str, ...] = ()):

@@ -58,11 +58,7 @@ def prepare_data(cfg: DictConfig, *, progress: bool = True) -> tuple[GarmentSet,
 def main() -> None:
     from ugm import conf
 
-    @conf.main("generate")
-    def _main(cfg: DictConfig) -> None:
-        prepare_data(cfg)
-
-    _main()
+    conf.run("generate", lambda cfg, run_dir: prepare_data(cfg))
 
 
 if __name__ == "__main__":

@@ -203,23 +203,16 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
     return metrics
 
 
-def main() -> None:
-    import hydra
+def _adapt(cfg: DictConfig, run_dir: Path) -> None:
+    run_adapt(cfg, run_dir)
+    print(f"wrote {run_dir / 'model.ckpt'} and {run_dir / 'metrics.json'}")
 
+
+def main() -> None:
     import ugm.tasks.cli  # noqa: F401  (the run directory's ugm_task_id resolver)
     from ugm import conf
 
-    @conf.main("adapt")
-    def _main(cfg: DictConfig) -> None:
-        run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
-        try:
-            run_adapt(cfg, run_dir)
-        except (ValueError, FileNotFoundError) as err:
-            log.error("%s", err)
-            raise SystemExit(2) from err
-        print(f"wrote {run_dir / 'model.ckpt'} and {run_dir / 'metrics.json'}")
-
-    _main()
+    conf.run("adapt", _adapt)
 
 
 if __name__ == "__main__":

@@ -281,16 +281,9 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
 
 
 def main() -> None:
-    import hydra
-
     from ugm import conf
 
-    @conf.main("eval_corr")
-    def _main(cfg: DictConfig) -> None:
-        out_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
-        run_eval(cfg, out_dir)
-
-    _main()
+    conf.run("eval_corr", run_eval)
 
 
 if __name__ == "__main__":

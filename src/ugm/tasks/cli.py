@@ -63,40 +63,29 @@ def tasks_main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _evaluate(cfg: DictConfig, run_dir: Path) -> None:
+    from ugm.tasks.harness import evaluate
+
+    evaluate(cfg, run_dir)
+
+
+def _demo(cfg: DictConfig, run_dir: Path) -> None:
+    path = record(cfg)
+    print(f"wrote {path} and {path.with_suffix('.png')}")
+
+
 def evaluate_main() -> None:
     """``ugm-evaluate`` (Hydra: ``ugm/conf/evaluate.yaml``)."""
-    import hydra
-
     from ugm import conf
 
-    @conf.main("evaluate")
-    def _main(cfg: DictConfig) -> None:
-        from ugm.tasks.harness import evaluate
-
-        run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
-        try:
-            evaluate(cfg, run_dir)
-        except ValueError as err:
-            log.error("%s", err)
-            raise SystemExit(2) from err
-
-    _main()
+    conf.run("evaluate", _evaluate)
 
 
 def demo_main() -> None:
     """``ugm-demo`` (Hydra: ``ugm/conf/demo.yaml``)."""
     from ugm import conf
 
-    @conf.main("demo")
-    def _main(cfg: DictConfig) -> None:
-        try:
-            path = record(cfg)
-        except ValueError as err:
-            log.error("%s", err)
-            raise SystemExit(2) from err
-        print(f"wrote {path} and {path.with_suffix('.png')}")
-
-    _main()
+    conf.run("demo", _demo)
 
 
 def record(cfg: DictConfig) -> Path:
