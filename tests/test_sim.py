@@ -236,7 +236,7 @@ def test_config_errors():
 def test_self_friction_leaves_table_friction(top):
     """Cloth-cloth friction of its own: the table's (Newton's mean of the cloth's and the
     shape's coefficients) stays ``friction``."""
-    plain = GarmentSim([top], config=cpu_config())
+    plain = GarmentSim([top], config=cpu_config(cloth={"self_friction": None}))
     own = GarmentSim([top], config=cpu_config(cloth={"self_friction": 0.1}))
     friction = plain.config.cloth.friction
     assert plain.model.soft_contact_mu == pytest.approx(friction)
