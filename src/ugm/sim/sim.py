@@ -11,7 +11,9 @@ z up); internally the solver runs at centimetre scale and the worlds sit side by
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import gc
 import math
 from dataclasses import dataclass
 
@@ -60,6 +62,20 @@ class ActionResult:
     measured: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
+@contextlib.contextmanager
+def _cyclic_gc_paused():
+    """Python's cycle collector off for a while (reference counting still frees memory).
+    Newton's ``ModelBuilder`` allocates millions of small lists, and the collections they
+    trigger were 28% of a 64-top build (20.9 -> 14.8 s, 2-core CPU)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 class GarmentSim:
     """Simulates ``garments``, one world each, all starting flat.
 
@@ -71,6 +87,10 @@ class GarmentSim:
     """
 
     def __init__(self, garments: list[Garment], *, device: str | None = None, config=None):
+        with _cyclic_gc_paused():
+            self._build(garments, device=device, config=config)
+
+    def _build(self, garments: list[Garment], *, device: str | None, config) -> None:
         if not garments:
             raise ValueError("GarmentSim needs at least one garment")
         cfg = config if isinstance(config, SimConfig) else SimConfig.from_dict(config)
