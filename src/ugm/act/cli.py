@@ -6,14 +6,11 @@
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
 import ugm.tasks.cli  # noqa: F401  (registers the run-directory resolver ugm_task_id)
-
-log = logging.getLogger("ugm.act")
 
 
 def actor_from_config(cfg: DictConfig):

@@ -145,7 +145,7 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             )
         # Newton's ring-2 contact filter, built here with sparse products (its own Python loops
         # were most of a build): the detector is made without one, then given these lists.
-        self_contact = kwargs.get("particle_enable_self_contact", True)
+        self_contact = kwargs.get("particle_enable_self_contact", False)  # Newton's default
         ring_filter = (
             self_contact and kwargs.get("particle_topological_contact_filter_threshold", 2) == 2
         )

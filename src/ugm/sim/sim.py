@@ -124,14 +124,19 @@ class GarmentSim:
         # cloth-shape friction is Newton's mean of the cloth's and the shape's coefficients;
         # self-contact uses the cloth's alone
         self_friction = c.friction if c.self_friction is None else c.self_friction
-        builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
+
+        def new_builder() -> newton.ModelBuilder:
+            builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
+            builder.default_shape_cfg.ke = c.contact_ke
+            builder.default_shape_cfg.kd = c.contact_kd
+            builder.default_shape_cfg.mu = 2 * c.friction - self_friction
+            return builder
+
+        builder = new_builder()
         for w, g in enumerate(self.garments):
             # one builder per world, coloured on its own (a world's particles never touch
             # another's): Newton merges the colour groups, in time linear in the worlds
-            world = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
-            world.default_shape_cfg.ke = c.contact_ke
-            world.default_shape_cfg.kd = c.contact_kd
-            world.default_shape_cfg.mu = 2 * c.friction - self_friction
+            world = new_builder()
             pts = self._scene_rest[self._starts[w] : self._starts[w + 1]]
             world.add_cloth_mesh(
                 pos=wp.vec3(0.0, 0.0, 0.0),
@@ -152,9 +157,6 @@ class GarmentSim:
                 self._add_rack(world, self.world_offsets[w])
             world.color(include_bending=c.color_bending)
             builder.add_world(world)
-        builder.default_shape_cfg.ke = c.contact_ke
-        builder.default_shape_cfg.kd = c.contact_kd
-        builder.default_shape_cfg.mu = 2 * c.friction - self_friction
         builder.add_ground_plane()
         self.model = builder.finalize(device=self.device)
         self.model.soft_contact_ke = c.contact_ke

@@ -9,13 +9,10 @@ ugm-evaluate task=unfold category=tops policy=oracle init=DROP episodes=100
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
-
-log = logging.getLogger("ugm.tasks")
 
 
 def _task_id_resolver(name, strategy=None) -> str:
