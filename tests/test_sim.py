@@ -365,3 +365,123 @@ def test_rollout_animation_is_written(tmp_path, top):
     frames = imageio.mimread(out)
     assert len(frames) == 2 and frames[0].shape[0] > 100
     assert not np.array_equal(frames[0], frames[1])
+
+
+def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
+    """After a detection on a folded state, each colour's bucket holds exactly the detected
+    pairs with a vertex of that colour; the forces over a bucket equal Newton's kernel (which
+    walks every pair) up to float sums; the full truncation pass equals Newton's bit for bit."""
+    import warp as wp
+    from newton._src.solvers.vbd import particle_vbd_kernels as vbd
+
+    from ugm.sim._self_contact import accumulate_listed_self_contact
+
+    sim, rng = two_worlds, np.random.default_rng(0)
+    folded = []
+    for g in sim.garments:  # the right half laid over the left, 6 mm above it
+        q = g.vertices.astype(np.float64).copy()
+        right = q[:, 0] > 0
+        q[right, 0] *= -1
+        q[right, 2] += 0.006 + g.layer_gap
+        folded.append(q)
+    sim.set_positions(folded)
+    solver, model, lists = sim.solver, sim.model, sim.solver.contact_lists
+    state = sim._state_0
+    solver._collision_detection_penetration_free(state)
+
+    info, colours = solver.trimesh_collision_info, model.particle_colors.numpy()
+    tris, edges = model.tri_indices.numpy(), model.edge_indices.numpy()[:, 2:4]
+
+    def detected(pairs, offsets, counts, sizes, corners_of):  # slot -> the pair's 4 colours
+        pairs, offsets = pairs.numpy().reshape(-1, 2), offsets.numpy()
+        counts = np.minimum(counts.numpy(), sizes.numpy())
+        slots = np.concatenate(
+            [o + np.arange(c) for o, c in zip(offsets[: len(counts)], counts, strict=True)]
+        )
+        slots = slots[pairs[slots, 1] != -1]
+        return slots, colours[corners_of(pairs[slots])]
+
+    kinds = {
+        "vt": detected(
+            info.vertex_colliding_triangles,
+            info.vertex_colliding_triangles_offsets,
+            info.vertex_colliding_triangles_count,
+            info.vertex_colliding_triangles_buffer_sizes,
+            lambda p: np.column_stack([p[:, 0], tris[p[:, 1]]]),
+        ),
+        "ee": detected(
+            info.edge_colliding_edges,
+            info.edge_colliding_edges_offsets,
+            info.edge_colliding_edges_count,
+            info.edge_colliding_edges_buffer_sizes,
+            lambda p: np.column_stack([edges[p[:, 0]], edges[p[:, 1]]]),
+        ),
+    }
+    for kind, (slots, pair_colours) in kinds.items():
+        assert len(slots) > 100, f"too few {kind} pairs for a test: {len(slots)}"
+        start = getattr(lists, f"{kind}_start").numpy()
+        entries = getattr(lists, f"{kind}_entries").numpy()
+        for bucket in range(lists.all_bucket + 1):
+            want = slots if bucket == lists.all_bucket else slots[(pair_colours == bucket).any(1)]
+            got = entries[start[bucket] : start[bucket + 1]]
+            np.testing.assert_array_equal(np.sort(got), np.sort(want), err_msg=f"{kind} {bucket}")
+
+    P, dt = model.particle_count, 1.0 / 300
+    q_prev = wp.array(
+        state.particle_q.numpy()
+        + rng.normal(0, 1e-4 * sim.config.scale, (P, 3)).astype(np.float32),
+        dtype=wp.vec3,
+    )
+    common = (
+        solver.particle_self_contact_margin,
+        model.soft_contact_ke,
+        model.soft_contact_kd,
+        model.soft_contact_mu,
+        solver.friction_epsilon,
+        solver._self_contact_edge_edge_parallel_epsilon,
+    )
+    for colour in range(lists.all_bucket):
+        out = [(wp.zeros(P, dtype=wp.vec3), wp.zeros(P, dtype=wp.mat33)) for _ in range(2)]
+        head = (q_prev, state.particle_q, model.particle_colors, model.tri_indices)
+        wp.launch(
+            vbd.accumulate_self_contact_force_and_hessian,
+            dim=solver.particle_self_contact_evaluation_kernel_launch_size,
+            inputs=[dt, colour, *head, model.edge_indices, info, *common],
+            outputs=out[0],
+        )
+        wp.launch(
+            accumulate_listed_self_contact,
+            dim=lists.workers,
+            inputs=[dt, colour, lists.workers, *head, model.edge_indices, info, *lists.buckets]
+            + list(common),
+            outputs=out[1],
+        )
+        for newtons, ours in zip(out[0], out[1], strict=True):
+            newtons, ours = newtons.numpy(), ours.numpy()
+            assert np.abs(newtons).max() > 0
+            np.testing.assert_allclose(ours, newtons, rtol=0, atol=1e-5 * np.abs(newtons).max())
+
+    displacement = wp.array(
+        rng.normal(0, 0.005 * sim.config.scale, (P, 3)).astype(np.float32),
+        dtype=wp.vec3,
+    )
+    ts = [wp.ones(P, dtype=float), wp.ones(P, dtype=float)]
+    planes = (model.tri_indices, model.edge_indices, info)
+    wp.launch(
+        vbd.apply_planar_truncation_parallel_by_collision,
+        dim=solver.particle_self_contact_evaluation_kernel_launch_size,
+        inputs=[state.particle_q, displacement, *planes, solver.dat_conservative_bound_relaxation],
+        outputs=[ts[0]],
+    )
+    lists.truncate(
+        lists.all_bucket,
+        state.particle_q,
+        displacement,
+        model.tri_indices,
+        model.edge_indices,
+        solver.dat_conservative_bound_relaxation,
+        ts[1],
+    )
+    assert (ts[0].numpy() < 1).sum() > 10
+    np.testing.assert_array_equal(ts[1].numpy(), ts[0].numpy())
+    sim.reset()

@@ -1,17 +1,24 @@
-"""Newton's ``SolverVBD`` with a choice of when its penetration-free truncation runs.
+"""Newton's ``SolverVBD`` with self-contact on per-colour contact lists and a choice of when its
+penetration-free truncation runs.
 
-Newton (1.8) truncates every particle's accumulated displacement against the division planes
-of every self-contact pair after each colour's solve: ``iterations x colours`` passes over all
-contacts per substep, each computing every pair's separating plane. Each pass leaves a state
-in which every detected pair is still separated by a plane, whatever ran before it, so fewer
-passes keep the same guarantee at the points where they run:
+Newton (1.8) evaluates self-contact by walking every detected pair of the scene in every
+colour's launch (``iterations x colours`` scans per substep), and truncates every particle's
+accumulated displacement against the division planes of every pair after each colour's
+solve. Here the pairs are sorted by colour after each detection (``ugm.sim._self_contact``),
+so a colour's force launch walks only the pairs with a vertex of that colour: the same forces
+(up to the order of floating-point sums), a fraction of the work. ``contact_lists=False``
+keeps Newton's own kernels, for comparison.
+
+Each truncation pass leaves a state in which every detected pair is still separated by a
+plane, whatever ran before it, so fewer passes keep the same guarantee at the points where
+they run:
 
 - ``"colour"``: Newton's own schedule (a full pass after every colour);
 - ``"own_colour"``: after every colour, but only the pairs with a vertex of that colour (the
   others' vertices did not move since the previous pass, which left them separated; a
   particle truncated further only moves back along its own displacement, towards its
-  reference, staying in every half-space it was in): the same states as Newton's guarantee,
-  about half the plane computations;
+  reference, staying in every half-space it was in): the same guarantee, a pair's plane
+  computed in at most 4 of the colours instead of all;
 - ``"iteration"``: one full pass at the end of every iteration; the colours in between only
   clamp to the isotropic motion bound (so nothing leaves the detection radius) and publish
   their positions to the next colour. Within an iteration a colour may see an earlier
@@ -22,123 +29,31 @@ from __future__ import annotations
 
 import newton
 import warp as wp
-from newton._src.geometry.tri_mesh_collision import (
-    TriMeshCollisionInfo,
-    get_edge_colliding_edges_count,
-    get_vertex_colliding_triangles_count,
-)
+from newton._src.geometry.soft_contacts_mesh import _make_soft_contact_filter_data
 from newton._src.solvers.vbd.particle_vbd_kernels import (
-    NUM_THREADS_PER_COLLISION_PRIMITIVE,
+    TILE_SIZE_TRI_MESH_ELASTICITY_SOLVE,
     apply_truncation_ts,
-    create_edge_edge_division_plane_closest_pt,
-    create_vertex_triangle_division_plane_closest_pt,
+    scatter_particle_body_contact_force_and_hessian,
+    solve_elasticity,
 )
-from newton._src.solvers.vbd.rigid_vbd_kernels import planar_truncation_t
 
 from ugm.sim._contact_filter import n_ring_contact_filters
+from ugm.sim._self_contact import (
+    ColourContactLists,
+    accumulate_listed_self_contact,
+)
 
 __all__ = ["TRUNCATION_SCHEDULES", "TruncatingVBD"]
 
 TRUNCATION_SCHEDULES = ("colour", "own_colour", "iteration")
 
 
-@wp.func
-def _cut(
-    i: int,
-    p: wp.vec3,
-    delta: wp.vec3,
-    n: wp.vec3,
-    d: wp.vec3,
-    gamma: float,
-    eps: float,
-    truncation_t_out: wp.array[float],
-):
-    """Particle ``i`` (at ``p``, moving by ``delta``) kept on the ``n`` side of the plane."""
-    t = planar_truncation_t(p, delta, n, d, gamma, eps)
-    if t < 1.0:
-        wp.atomic_min(truncation_t_out, i, t)
-
-
-@wp.kernel
-def _truncate_own_colour(
-    pos: wp.array[wp.vec3],
-    displacement_in: wp.array[wp.vec3],
-    tri_indices: wp.array2d[wp.int32],
-    edge_indices: wp.array2d[wp.int32],
-    collision_info: TriMeshCollisionInfo,
-    gamma: float,
-    particle_colors: wp.array[int],
-    color: int,
-    truncation_t_out: wp.array[float],
-):
-    """Newton's ``apply_planar_truncation_parallel_by_collision`` for the pairs with a vertex of
-    colour ``color`` (the others are skipped before their plane is computed)."""
-    t_id = wp.tid()
-    primitive_id = t_id // NUM_THREADS_PER_COLLISION_PRIMITIVE
-    counter = t_id % NUM_THREADS_PER_COLLISION_PRIMITIVE
-
-    if primitive_id < collision_info.edge_colliding_edges_buffer_sizes.shape[0]:
-        e1 = primitive_id
-        offset = collision_info.edge_colliding_edges_offsets[primitive_id]
-        count = get_edge_colliding_edges_count(collision_info, primitive_id)
-        while counter < count:
-            e2 = collision_info.edge_colliding_edges[2 * (offset + counter) + 1]
-            if e2 != -1:
-                a0, a1 = edge_indices[e1, 2], edge_indices[e1, 3]
-                b0, b1 = edge_indices[e2, 2], edge_indices[e2, 3]
-                if (
-                    particle_colors[a0] == color
-                    or particle_colors[a1] == color
-                    or particle_colors[b0] == color
-                    or particle_colors[b1] == color
-                ):
-                    pa0, pa1, pb0, pb1 = pos[a0], pos[a1], pos[b0], pos[b1]
-                    da0, da1 = displacement_in[a0], displacement_in[a1]
-                    db0, db1 = displacement_in[b0], displacement_in[b1]
-                    valid, n, d, eps = create_edge_edge_division_plane_closest_pt(
-                        pa0, da0, pa1, da1, pb0, db0, pb1, db1
-                    )
-                    if valid:
-                        _cut(a0, pa0, da0, n, d, gamma, eps, truncation_t_out)
-                        _cut(a1, pa1, da1, n, d, gamma, eps, truncation_t_out)
-                        _cut(b0, pb0, db0, -n, d, gamma, eps, truncation_t_out)
-                        _cut(b1, pb1, db1, -n, d, gamma, eps, truncation_t_out)
-            counter += NUM_THREADS_PER_COLLISION_PRIMITIVE
-
-    counter = t_id % NUM_THREADS_PER_COLLISION_PRIMITIVE
-    if primitive_id < collision_info.vertex_colliding_triangles_buffer_sizes.shape[0]:
-        v = primitive_id
-        offset = collision_info.vertex_colliding_triangles_offsets[primitive_id]
-        count = get_vertex_colliding_triangles_count(collision_info, primitive_id)
-        while counter < count:
-            tri = collision_info.vertex_colliding_triangles[(offset + counter) * 2 + 1]
-            if tri != -1:
-                ta, tb, tc = tri_indices[tri, 0], tri_indices[tri, 1], tri_indices[tri, 2]
-                if (
-                    particle_colors[v] == color
-                    or particle_colors[ta] == color
-                    or particle_colors[tb] == color
-                    or particle_colors[tc] == color
-                ):
-                    pv, dv = pos[v], displacement_in[v]
-                    p1, p2, p3 = pos[ta], pos[tb], pos[tc]
-                    d1, d2, d3 = displacement_in[ta], displacement_in[tb], displacement_in[tc]
-                    valid, n, d, eps = create_vertex_triangle_division_plane_closest_pt(
-                        pv, dv, p1, d1, p2, d2, p3, d3
-                    )
-                    if valid:
-                        _cut(v, pv, dv, n, d, gamma, eps, truncation_t_out)
-                        _cut(ta, p1, d1, -n, d, gamma, eps, truncation_t_out)
-                        _cut(tb, p2, d2, -n, d, gamma, eps, truncation_t_out)
-                        _cut(tc, p3, d3, -n, d, gamma, eps, truncation_t_out)
-            counter += NUM_THREADS_PER_COLLISION_PRIMITIVE
-
-
 class TruncatingVBD(newton.solvers.SolverVBD):
-    """``SolverVBD`` whose self-contact truncation runs on ``truncation`` (one of
-    ``TRUNCATION_SCHEDULES``, see the module docstring); other arguments are SolverVBD's."""
+    """``SolverVBD`` whose self-contact runs on per-colour contact lists (``contact_lists``) and
+    whose truncation runs on ``truncation`` (one of ``TRUNCATION_SCHEDULES``; see the module
+    docstring); other arguments are SolverVBD's."""
 
-    def __init__(self, model, *, truncation: str = "colour", **kwargs):
+    def __init__(self, model, *, truncation: str = "colour", contact_lists: bool = True, **kwargs):
         if truncation not in TRUNCATION_SCHEDULES:
             raise ValueError(
                 f"truncation={truncation!r}: valid are {', '.join(TRUNCATION_SCHEDULES)}"
@@ -157,6 +72,26 @@ class TruncatingVBD(newton.solvers.SolverVBD):
         self.truncation = truncation
         self._color = -1  # the colour whose solve just ran; -1 outside the colour loop
         self._ones = wp.ones(model.particle_count, dtype=float, device=self.device)
+        self.contact_lists = (
+            ColourContactLists(
+                self.trimesh_collision_info,
+                model.particle_colors,
+                len(model.particle_color_groups),
+                device=self.device,
+            )
+            if self.particle_enable_self_contact and (contact_lists or truncation != "colour")
+            else None
+        )
+        # Newton's iteration with the listed self-contact launch covers what a garment scene
+        # uses (cloth, shape contacts, kinematic particles); anything else runs Newton's own.
+        self._listed_forces = (
+            contact_lists
+            and self.particle_enable_self_contact
+            and model.attachment_particle_body_count == 0
+            and model.spring_count == 0
+            and not self._particle_contact_use_gather
+            and not self.integrate_with_external_rigid_solver
+        )
 
     def _set_ring_filter(self, pipeline) -> None:
         detector = (
@@ -173,46 +108,170 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             *(wp.array(a, dtype=wp.int32, device=self.device) for a in lists)
         )
 
+    def _collision_detection_penetration_free(self, current_state, **kwargs):
+        super()._collision_detection_penetration_free(current_state, **kwargs)
+        if self.contact_lists is not None:
+            self.contact_lists.build(
+                current_state.particle_q, self.model.tri_indices, self.model.edge_indices
+            )
+
     def _solve_particle_iteration(self, state_in, state_out, contacts, dt):
         self._color = 0
         try:
-            super()._solve_particle_iteration(state_in, state_out, contacts, dt)
+            if self._listed_forces and self.model.particle_count > 0:
+                self._listed_iteration(state_in, state_out, contacts, dt)
+            else:
+                super()._solve_particle_iteration(state_in, state_out, contacts, dt)
         finally:
             self._color = -1
+
+    def _listed_iteration(self, state_in, state_out, contacts, dt):
+        """Newton 1.8's ``_solve_particle_iteration`` for a garment scene, its self-contact
+        launch walking the colour's own contacts."""
+        model, lists = self.model, self.contact_lists
+        body_q = state_in.body_q
+        body_q_prev = self.body_q_prev if model.body_count > 0 else None
+        contact_filter = (
+            _make_soft_contact_filter_data(model, contacts, state_in.particle_q, body_q)
+            if contacts is not None
+            else None
+        )
+        self.particle_forces.zero_()
+        self.particle_hessians.zero_()
+        for color, particles in enumerate(model.particle_color_groups):
+            if contacts is not None and contacts.soft_contact_max > 0:  # tables, racks
+                wp.launch(
+                    scatter_particle_body_contact_force_and_hessian,
+                    dim=self._particle_contact_worker_count,
+                    inputs=[
+                        dt,
+                        color,
+                        self.particle_q_prev,
+                        state_in.particle_q,
+                        model.particle_colors,
+                        self.friction_epsilon,
+                        self.rigid_soft_contact_use_log_barrier,
+                        model.particle_radius,
+                        contacts.soft_contact_indices,
+                        contacts.soft_contact_count,
+                        contact_filter,
+                        contacts.soft_contact_max,
+                        self._particle_contact_worker_count,
+                        self.body_particle_contact_penalty_k,
+                        self.body_particle_contact_material_kd,
+                        self.body_particle_contact_material_mu,
+                        model.shape_body,
+                        body_q,
+                        body_q_prev,
+                        state_in.body_qd,
+                        model.body_com,
+                        contacts.soft_contact_shape,
+                        contacts.soft_contact_body_pos,
+                        contacts.soft_contact_body_vel,
+                        contacts.soft_contact_normal,
+                        model.shape_margin,
+                        contacts.soft_contact_barycentric,
+                    ],
+                    outputs=[self.particle_forces, self.particle_hessians],
+                    device=self.device,
+                )
+            wp.launch(
+                accumulate_listed_self_contact,
+                dim=lists.workers,
+                inputs=[
+                    dt,
+                    color,
+                    lists.workers,
+                    self.particle_q_prev,
+                    state_in.particle_q,
+                    model.particle_colors,
+                    model.tri_indices,
+                    model.edge_indices,
+                    self.trimesh_collision_info,
+                    *lists.buckets,
+                    self.particle_self_contact_margin,
+                    model.soft_contact_ke,
+                    model.soft_contact_kd,
+                    model.soft_contact_mu,
+                    self.friction_epsilon,
+                    self._self_contact_edge_edge_parallel_epsilon,
+                ],
+                outputs=[self.particle_forces, self.particle_hessians],
+                device=self.device,
+            )
+            elasticity = [
+                dt,
+                particles,
+                self.particle_q_prev,
+                state_in.particle_q,
+                model.particle_mass,
+                self.inertia,
+                model.particle_flags,
+                model.tri_indices,
+                model.tri_poses,
+                model.tri_materials,
+                model.tri_areas,
+                model.edge_indices,
+                model.edge_rest_angle,
+                model.edge_rest_length,
+                model.edge_bending_properties,
+                model.tet_indices,
+                model.tet_poses,
+                model.tet_materials,
+                self.particle_adjacency,
+                self.particle_forces,
+                self.particle_hessians,
+            ]
+            if self.use_particle_tile_solve:
+                per_block = self._tiled_elasticity_particles_per_block
+                blocks = (particles.size + per_block - 1) // per_block
+                wp.launch(
+                    self._tiled_elasticity_kernel,
+                    dim=blocks * per_block * TILE_SIZE_TRI_MESH_ELASTICITY_SOLVE,
+                    block_dim=per_block * TILE_SIZE_TRI_MESH_ELASTICITY_SOLVE,
+                    inputs=elasticity,
+                    outputs=[self.particle_displacements],
+                    device=self.device,
+                )
+            else:
+                wp.launch(
+                    solve_elasticity,
+                    dim=particles.size,
+                    inputs=elasticity,
+                    outputs=[self.particle_displacements],
+                    device=self.device,
+                )
+            self._penetration_free_truncation(state_in, contacts)
+        wp.copy(state_out.particle_q, state_in.particle_q)
 
     def _penetration_free_truncation(self, state, contacts):
         color, colors = self._color, len(self.model.particle_color_groups)
         if color >= 0:
             self._color += 1
-        if (
-            self.truncation == "colour"
-            or color < 0
-            or not self.particle_enable_self_contact
-            or self.rigid_soft_enable_dat
-        ):
+        if not self.particle_enable_self_contact or self.rigid_soft_enable_dat:
             return super()._penetration_free_truncation(state, contacts)
         bound = self._self_contact_query_radius * self.dat_conservative_bound_relaxation * 0.5
-        if self.truncation == "iteration":
+        lists = self.contact_lists
+        if color < 0 or self.truncation == "colour":
+            if lists is None:  # Newton's own full pass
+                return super()._penetration_free_truncation(state, contacts)
+            bucket = lists.all_bucket
+        elif self.truncation == "iteration":
             if color < colors - 1:  # publish, clamped to the isotropic bound
                 self._apply(self._ones, bound, state)
                 return None
-            return super()._penetration_free_truncation(state, contacts)
+            bucket = lists.all_bucket
+        else:  # own_colour
+            bucket = color
         self.truncation_ts.fill_(1.0)
-        wp.launch(
-            _truncate_own_colour,
-            dim=self.particle_self_contact_evaluation_kernel_launch_size,
-            inputs=[
-                self.pos_prev_collision_detection,
-                self.particle_displacements,
-                self.model.tri_indices,
-                self.model.edge_indices,
-                self.trimesh_collision_info,
-                self.dat_conservative_bound_relaxation,
-                self.model.particle_colors,
-                color,
-            ],
-            outputs=[self.truncation_ts],
-            device=self.device,
+        lists.truncate(
+            bucket,
+            self.pos_prev_collision_detection,
+            self.particle_displacements,
+            self.model.tri_indices,
+            self.model.edge_indices,
+            self.dat_conservative_bound_relaxation,
+            self.truncation_ts,
         )
         self._apply(self.truncation_ts, bound, state)
         return None

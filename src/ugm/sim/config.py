@@ -47,6 +47,10 @@ class ClothConfig:
             Newton's own), ``"own_colour"`` (after every colour over the contacts that colour
             moved: the same guarantee, fewer planes) or ``"iteration"`` (once per iteration
             over every contact, the colours between clamped to the isotropic bound only).
+        self_contact_lists: sort the detected pairs by colour after each detection, so that a
+            colour's self-contact launches walk only its own pairs (``ugm.sim._self_contact``;
+            the same forces up to float rounding); false runs Newton's kernels, which walk
+            every pair of the scene for every colour (kept for comparison).
         self_contact_vertex_buffer, self_contact_edge_buffer: contacts kept per vertex
             (vertex-triangle) and per edge (edge-edge); pairs beyond them are dropped
             silently by Newton's detection, so too small lets layers pass through.
@@ -81,6 +85,7 @@ class ClothConfig:
     self_contact_detection: str = "twice"
     self_contact_detection_interval: int = 1
     self_contact_truncation: str = "colour"
+    self_contact_lists: bool = True
     self_contact_vertex_buffer: int = 32
     self_contact_edge_buffer: int = 64
     self_contact_rebuild_bvh: bool = False
@@ -229,7 +234,12 @@ class SimConfig:
             value = getattr(c, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"sim config cloth.{name}={value!r} must be an int >= 1")
-        for name in ("self_contact", "self_contact_rebuild_bvh", "color_bending"):
+        for name in (
+            "self_contact",
+            "self_contact_lists",
+            "self_contact_rebuild_bvh",
+            "color_bending",
+        ):
             if not isinstance(getattr(c, name), bool):
                 raise ValueError(
                     f"sim config cloth.{name}={getattr(c, name)!r} must be true or false"

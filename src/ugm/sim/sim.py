@@ -167,6 +167,7 @@ class GarmentSim:
         self.solver = TruncatingVBD(
             self.model,
             truncation=c.self_contact_truncation,
+            contact_lists=c.self_contact_lists,
             iterations=cfg.iterations,
             particle_enable_self_contact=c.self_contact,
             particle_self_contact_margin=c.self_contact_margin * S,

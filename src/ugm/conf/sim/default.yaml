@@ -22,6 +22,7 @@ cloth:
   self_contact_detection: twice     # once | twice | iterations (then every ..._interval-th)
   self_contact_detection_interval: 1
   self_contact_truncation: colour   # colour (Newton's) | own_colour | iteration
+  self_contact_lists: true          # per-colour contact lists (false: Newton's full scans)
   self_contact_vertex_buffer: 32    # vertex-triangle contacts kept per vertex
   self_contact_edge_buffer: 64      # edge-edge contacts kept per edge
   self_contact_rebuild_bvh: false   # rebuild the contact BVHs once per frame (else refit only)

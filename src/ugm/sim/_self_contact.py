@@ -1,0 +1,544 @@
+"""Self-contact records sorted by colour, once per detection, for ``TruncatingVBD``.
+
+Newton (1.8) evaluates self-contact forces and truncation planes by walking every row of its
+detection buffers (one row per vertex and per edge, most of them empty) in every colour's
+launch, skipping the records that have no vertex of that colour: ``iterations x colours``
+scans of the whole scene per substep, and the bookkeeping costs 30x the cloth's own solve.
+
+Here each detection is followed by a counting sort of its records into buckets: bucket ``c``
+(one per colour) holds every record with a vertex of colour ``c``, the last bucket every record
+once. A colour's force and truncation launches then walk only their own bucket, one thread per
+record (grid-stride over a fixed worker count, so CUDA graphs capture them). A record is
+
+- vertex-triangle: slot ``s`` of ``collision_info.vertex_colliding_triangles`` (the pair
+  ``[2s], [2s + 1]`` = vertex, triangle);
+- edge-edge: slot ``s`` of ``collision_info.edge_colliding_edges`` (edges ``[2s], [2s + 1]``).
+
+The truncation needs each pair's separating direction at the detection's positions (Newton's
+``find_*_separator``, the costly part of its ``create_*_division_plane_closest_pt``); those
+positions stay the truncation's reference until the next detection, so the directions are
+found once per detection, per record, and each pass only places the plane between the
+supports for the current displacements (Newton's ``place_dat_division_plane``).
+
+A record touches at most 4 colours, so the buckets of one kind never hold more than 5 x that
+kind's buffer capacity. The evaluations are Newton's own functions on the same records: the
+forces equal Newton's up to the order of floating-point sums, the truncation equals Newton's
+bit for bit (the same arithmetic, and a minimum does not depend on order).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+from newton._src.geometry.tri_mesh_collision import (
+    TriMeshCollisionInfo,
+    get_edge_colliding_edges_count,
+    get_vertex_colliding_triangles_count,
+)
+from newton._src.solvers.vbd.particle_vbd_kernels import (
+    NUM_THREADS_PER_COLLISION_PRIMITIVE,
+    evaluate_edge_edge_contact_2_vertices,
+    evaluate_vertex_triangle_collision_force_hessian_4_vertices,
+)
+from newton._src.solvers.vbd.rigid_vbd_kernels import (
+    dat_separation_epsilon,
+    find_edge_edge_separator,
+    find_vertex_triangle_separator,
+    place_dat_division_plane,
+    planar_truncation_t,
+)
+
+__all__ = ["ColourContactLists"]
+
+_BUCKET_SLACK = 5  # buckets a record can land in: its (at most 4) distinct colours + "all"
+
+
+@wp.func
+def _put(bucket: int, slot: int, fill: int, counts: wp.array[int], entries: wp.array[int]):
+    """Count ``slot`` into ``bucket`` (``fill == 0``), or write it at the bucket's cursor."""
+    at = wp.atomic_add(counts, bucket, 1)
+    if fill != 0:
+        entries[at] = slot
+
+
+@wp.func
+def _put_4(
+    slot: int,
+    c0: int,
+    c1: int,
+    c2: int,
+    c3: int,
+    all_bucket: int,
+    fill: int,
+    counts: wp.array[int],
+    entries: wp.array[int],
+):
+    """``slot`` into the buckets of its distinct colours ``c0..c3`` and into ``all_bucket``."""
+    _put(c0, slot, fill, counts, entries)
+    if c1 != c0:
+        _put(c1, slot, fill, counts, entries)
+    if c2 != c0 and c2 != c1:
+        _put(c2, slot, fill, counts, entries)
+    if c3 != c0 and c3 != c1 and c3 != c2:
+        _put(c3, slot, fill, counts, entries)
+    _put(all_bucket, slot, fill, counts, entries)
+
+
+@wp.kernel
+def _sort_records(
+    collision_info: TriMeshCollisionInfo,
+    tri_indices: wp.array2d[wp.int32],
+    edge_indices: wp.array2d[wp.int32],
+    particle_colors: wp.array[int],
+    all_bucket: int,
+    fill: int,
+    vt_counts: wp.array[int],
+    ee_counts: wp.array[int],
+    vt_entries: wp.array[int],
+    ee_entries: wp.array[int],
+):
+    """One pass over the detection buffers (Newton's layout: a thread group per row)."""
+    t_id = wp.tid()
+    row = t_id // NUM_THREADS_PER_COLLISION_PRIMITIVE
+    first = t_id % NUM_THREADS_PER_COLLISION_PRIMITIVE
+
+    if row < collision_info.edge_colliding_edges_buffer_sizes.shape[0]:
+        offset = collision_info.edge_colliding_edges_offsets[row]
+        k = first
+        while k < get_edge_colliding_edges_count(collision_info, row):
+            slot = offset + k
+            e2 = collision_info.edge_colliding_edges[2 * slot + 1]
+            if e2 != -1:
+                _put_4(
+                    slot,
+                    particle_colors[edge_indices[row, 2]],
+                    particle_colors[edge_indices[row, 3]],
+                    particle_colors[edge_indices[e2, 2]],
+                    particle_colors[edge_indices[e2, 3]],
+                    all_bucket,
+                    fill,
+                    ee_counts,
+                    ee_entries,
+                )
+            k += NUM_THREADS_PER_COLLISION_PRIMITIVE
+
+    if row < collision_info.vertex_colliding_triangles_buffer_sizes.shape[0]:
+        offset = collision_info.vertex_colliding_triangles_offsets[row]
+        k = first
+        while k < get_vertex_colliding_triangles_count(collision_info, row):
+            slot = offset + k
+            tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
+            if tri != -1:
+                _put_4(
+                    slot,
+                    particle_colors[row],
+                    particle_colors[tri_indices[tri, 0]],
+                    particle_colors[tri_indices[tri, 1]],
+                    particle_colors[tri_indices[tri, 2]],
+                    all_bucket,
+                    fill,
+                    vt_counts,
+                    vt_entries,
+                )
+            k += NUM_THREADS_PER_COLLISION_PRIMITIVE
+
+
+@wp.kernel
+def _bucket_starts(
+    buckets: int,
+    vt_counts: wp.array[int],
+    ee_counts: wp.array[int],
+    vt_start: wp.array[int],
+    ee_start: wp.array[int],
+):
+    """Exclusive prefix sums (``start[b]..start[b + 1]`` is bucket ``b``); the counts become the
+    fill cursors."""
+    vt_start[0] = 0
+    ee_start[0] = 0
+    for b in range(buckets):
+        vt_start[b + 1] = vt_start[b] + vt_counts[b]
+        ee_start[b + 1] = ee_start[b] + ee_counts[b]
+        vt_counts[b] = vt_start[b]
+        ee_counts[b] = ee_start[b]
+
+
+@wp.kernel
+def accumulate_listed_self_contact(
+    dt: float,
+    color: int,
+    workers: int,
+    pos_prev: wp.array[wp.vec3],
+    pos: wp.array[wp.vec3],
+    particle_colors: wp.array[int],
+    tri_indices: wp.array2d[wp.int32],
+    edge_indices: wp.array2d[wp.int32],
+    collision_info: TriMeshCollisionInfo,
+    vt_start: wp.array[int],
+    vt_entries: wp.array[int],
+    ee_start: wp.array[int],
+    ee_entries: wp.array[int],
+    collision_radius: float,
+    soft_contact_ke: float,
+    soft_contact_kd: float,
+    friction_mu: float,
+    friction_epsilon: float,
+    edge_edge_parallel_epsilon: float,
+    particle_forces: wp.array[wp.vec3],
+    particle_hessians: wp.array[wp.mat33],
+):
+    """Newton's ``accumulate_self_contact_force_and_hessian`` over bucket ``color`` only: the
+    contact forces and Hessians on the vertices of colour ``color``."""
+    i = vt_start[color] + wp.tid()
+    while i < vt_start[color + 1]:
+        slot = vt_entries[i]
+        v = collision_info.vertex_colliding_triangles[2 * slot]
+        tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
+        a, b, c = tri_indices[tri, 0], tri_indices[tri, 1], tri_indices[tri, 2]
+        has, f_a, f_b, f_c, f_v, h_a, h_b, h_c, h_v = (
+            evaluate_vertex_triangle_collision_force_hessian_4_vertices(
+                v,
+                tri,
+                pos,
+                pos_prev,
+                tri_indices,
+                collision_radius,
+                soft_contact_ke,
+                soft_contact_kd,
+                friction_mu,
+                friction_epsilon,
+                dt,
+            )
+        )
+        if has:
+            if particle_colors[v] == color:
+                wp.atomic_add(particle_forces, v, f_v)
+                wp.atomic_add(particle_hessians, v, h_v)
+            if particle_colors[a] == color:
+                wp.atomic_add(particle_forces, a, f_a)
+                wp.atomic_add(particle_hessians, a, h_a)
+            if particle_colors[b] == color:
+                wp.atomic_add(particle_forces, b, f_b)
+                wp.atomic_add(particle_hessians, b, h_b)
+            if particle_colors[c] == color:
+                wp.atomic_add(particle_forces, c, f_c)
+                wp.atomic_add(particle_hessians, c, h_c)
+        i += workers
+
+    # edge-edge: only the first edge's side (the second edge's own record gives it its force)
+    i = ee_start[color] + wp.tid()
+    while i < ee_start[color + 1]:
+        slot = ee_entries[i]
+        e1 = collision_info.edge_colliding_edges[2 * slot]
+        e2 = collision_info.edge_colliding_edges[2 * slot + 1]
+        v1, v2 = edge_indices[e1, 2], edge_indices[e1, 3]
+        own_1 = particle_colors[v1] == color
+        own_2 = particle_colors[v2] == color
+        if own_1 or own_2:
+            has, f_1, f_2, h_1, h_2 = evaluate_edge_edge_contact_2_vertices(
+                e1,
+                e2,
+                pos,
+                pos_prev,
+                edge_indices,
+                collision_radius,
+                soft_contact_ke,
+                soft_contact_kd,
+                friction_mu,
+                friction_epsilon,
+                dt,
+                edge_edge_parallel_epsilon,
+            )
+            if has:
+                if own_1:
+                    wp.atomic_add(particle_forces, v1, f_1)
+                    wp.atomic_add(particle_hessians, v1, h_1)
+                if own_2:
+                    wp.atomic_add(particle_forces, v2, f_2)
+                    wp.atomic_add(particle_hessians, v2, h_2)
+        i += workers
+
+
+@wp.func
+def _coordinate_eps(p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, p3: wp.vec3):
+    """Newton's separation band for a pair at these positions."""
+    scale = 1.0
+    scale = wp.max(scale, wp.max(wp.abs(p0)))
+    scale = wp.max(scale, wp.max(wp.abs(p1)))
+    scale = wp.max(scale, wp.max(wp.abs(p2)))
+    scale = wp.max(scale, wp.max(wp.abs(p3)))
+    return dat_separation_epsilon(scale)
+
+
+@wp.kernel
+def _find_separators(
+    bucket: int,
+    workers: int,
+    pos: wp.array[wp.vec3],
+    tri_indices: wp.array2d[wp.int32],
+    edge_indices: wp.array2d[wp.int32],
+    collision_info: TriMeshCollisionInfo,
+    vt_start: wp.array[int],
+    vt_entries: wp.array[int],
+    ee_start: wp.array[int],
+    ee_entries: wp.array[int],
+    vt_normal: wp.array[wp.vec3],
+    vt_support: wp.array[wp.vec3],
+    vt_gap_eps: wp.array[wp.vec2],
+    ee_normal: wp.array[wp.vec3],
+    ee_support: wp.array[wp.vec3],
+    ee_gap_eps: wp.array[wp.vec2],
+):
+    """Every record's separating direction at ``pos`` (the detection's positions), by buffer
+    slot: normal, the support point on its negative side, gap and band (band < 0: none, the
+    pair is left unconstrained as in Newton)."""
+    i = vt_start[bucket] + wp.tid()
+    while i < vt_start[bucket + 1]:
+        slot = vt_entries[i]
+        v = collision_info.vertex_colliding_triangles[2 * slot]
+        tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
+        pv = pos[v]
+        p1, p2, p3 = pos[tri_indices[tri, 0]], pos[tri_indices[tri, 1]], pos[tri_indices[tri, 2]]
+        eps = _coordinate_eps(pv, p1, p2, p3)
+        valid, n, _vertex_support, support, gap, _candidate = find_vertex_triangle_separator(
+            pv, p1, p2, p3, wp.vec3(0.0), eps
+        )
+        vt_normal[slot] = n
+        vt_support[slot] = support
+        vt_gap_eps[slot] = wp.vec2(gap, wp.where(valid, eps, -1.0))
+        i += workers
+
+    i = ee_start[bucket] + wp.tid()
+    while i < ee_start[bucket + 1]:
+        slot = ee_entries[i]
+        e1 = collision_info.edge_colliding_edges[2 * slot]
+        e2 = collision_info.edge_colliding_edges[2 * slot + 1]
+        pa0, pa1 = pos[edge_indices[e1, 2]], pos[edge_indices[e1, 3]]
+        pb0, pb1 = pos[edge_indices[e2, 2]], pos[edge_indices[e2, 3]]
+        eps = _coordinate_eps(pa0, pa1, pb0, pb1)
+        valid, n, _edge_support, support, gap, _candidate = find_edge_edge_separator(
+            pa0, pa1, pb0, pb1, wp.vec3(0.0), eps
+        )
+        ee_normal[slot] = n
+        ee_support[slot] = support
+        ee_gap_eps[slot] = wp.vec2(gap, wp.where(valid, eps, -1.0))
+        i += workers
+
+
+@wp.func
+def _cut(
+    i: int,
+    p: wp.vec3,
+    delta: wp.vec3,
+    n: wp.vec3,
+    d: wp.vec3,
+    gamma: float,
+    eps: float,
+    truncation_t_out: wp.array[float],
+):
+    """Particle ``i`` (at ``p``, moving by ``delta``) kept on the ``n`` side of the plane."""
+    t = planar_truncation_t(p, delta, n, d, gamma, eps)
+    if t < 1.0:
+        wp.atomic_min(truncation_t_out, i, t)
+
+
+@wp.kernel
+def truncate_listed(
+    bucket: int,
+    workers: int,
+    pos: wp.array[wp.vec3],
+    displacement_in: wp.array[wp.vec3],
+    tri_indices: wp.array2d[wp.int32],
+    edge_indices: wp.array2d[wp.int32],
+    collision_info: TriMeshCollisionInfo,
+    vt_start: wp.array[int],
+    vt_entries: wp.array[int],
+    ee_start: wp.array[int],
+    ee_entries: wp.array[int],
+    vt_normal: wp.array[wp.vec3],
+    vt_support: wp.array[wp.vec3],
+    vt_gap_eps: wp.array[wp.vec2],
+    ee_normal: wp.array[wp.vec3],
+    ee_support: wp.array[wp.vec3],
+    ee_gap_eps: wp.array[wp.vec2],
+    gamma: float,
+    truncation_t_out: wp.array[float],
+):
+    """Newton's ``apply_planar_truncation_parallel_by_collision`` over one bucket's records:
+    each pair's division plane (its direction from ``_find_separators``), every one of its
+    four vertices cut to its side. ``pos``: the detection's positions."""
+    i = ee_start[bucket] + wp.tid()
+    while i < ee_start[bucket + 1]:
+        slot = ee_entries[i]
+        eps = ee_gap_eps[slot][1]
+        if eps > 0.0:
+            e1 = collision_info.edge_colliding_edges[2 * slot]
+            e2 = collision_info.edge_colliding_edges[2 * slot + 1]
+            a0, a1 = edge_indices[e1, 2], edge_indices[e1, 3]
+            b0, b1 = edge_indices[e2, 2], edge_indices[e2, 3]
+            da0, da1 = displacement_in[a0], displacement_in[a1]
+            db0, db1 = displacement_in[b0], displacement_in[b1]
+            n = ee_normal[slot]  # towards the first edge
+            approach_a = wp.max(wp.vec3(-wp.dot(n, da0), -wp.dot(n, da1), 0.0))
+            approach_b = wp.max(wp.vec3(wp.dot(n, db0), wp.dot(n, db1), 0.0))
+            d, _lmbd = place_dat_division_plane(
+                n, ee_support[slot], ee_gap_eps[slot][0], approach_a, approach_b, eps
+            )
+            _cut(a0, pos[a0], da0, n, d, gamma, eps, truncation_t_out)
+            _cut(a1, pos[a1], da1, n, d, gamma, eps, truncation_t_out)
+            _cut(b0, pos[b0], db0, -n, d, gamma, eps, truncation_t_out)
+            _cut(b1, pos[b1], db1, -n, d, gamma, eps, truncation_t_out)
+        i += workers
+
+    i = vt_start[bucket] + wp.tid()
+    while i < vt_start[bucket + 1]:
+        slot = vt_entries[i]
+        eps = vt_gap_eps[slot][1]
+        if eps > 0.0:
+            v = collision_info.vertex_colliding_triangles[2 * slot]
+            tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
+            ta, tb, tc = tri_indices[tri, 0], tri_indices[tri, 1], tri_indices[tri, 2]
+            dv = displacement_in[v]
+            d1, d2, d3 = displacement_in[ta], displacement_in[tb], displacement_in[tc]
+            n = vt_normal[slot]  # towards the vertex
+            approach_v = wp.max(-wp.dot(n, dv), 0.0)
+            approach_t = wp.max(wp.vec4(wp.dot(n, d1), wp.dot(n, d2), wp.dot(n, d3), 0.0))
+            d, _lmbd = place_dat_division_plane(
+                n, vt_support[slot], vt_gap_eps[slot][0], approach_v, approach_t, eps
+            )
+            _cut(v, pos[v], dv, n, d, gamma, eps, truncation_t_out)
+            _cut(ta, pos[ta], d1, -n, d, gamma, eps, truncation_t_out)
+            _cut(tb, pos[tb], d2, -n, d, gamma, eps, truncation_t_out)
+            _cut(tc, pos[tc], d3, -n, d, gamma, eps, truncation_t_out)
+        i += workers
+
+
+class ColourContactLists:
+    """The buckets of one solver's detection buffers and their records' separating directions
+    (see the module docstring).
+
+    Args:
+        collision_info: the solver's ``trimesh_collision_info`` (filled by every detection).
+        particle_colors: ``(P,) int`` colour of every particle.
+        colour_count: number of colours (buckets ``0..colour_count - 1``; ``colour_count`` is
+            the bucket of all records).
+        device: Warp device.
+
+    Attributes:
+        vt_start, ee_start: ``(colour_count + 2,) int`` bucket ``b`` is entries
+            ``start[b]..start[b + 1]``.
+        vt_entries, ee_entries: ``(5 x buffer capacity,) int`` buffer slots, bucket by bucket.
+        workers: threads of every launch over a bucket (each strides over its records).
+    """
+
+    def __init__(self, collision_info, particle_colors: wp.array, colour_count: int, *, device):
+        self.collision_info = collision_info
+        self.particle_colors = particle_colors
+        self.all_bucket = colour_count
+        self.device = wp.get_device(device)
+        self.workers = self.device.sm_count * 1024 if self.device.is_cuda else 1
+        buckets = colour_count + 1
+        self._vt_counts = wp.zeros(buckets, dtype=int, device=device)
+        self._ee_counts = wp.zeros(buckets, dtype=int, device=device)
+        self.vt_start = wp.zeros(buckets + 1, dtype=int, device=device)
+        self.ee_start = wp.zeros(buckets + 1, dtype=int, device=device)
+        vt_slots = collision_info.vertex_colliding_triangles.shape[0] // 2
+        ee_slots = collision_info.edge_colliding_edges.shape[0] // 2
+        self.vt_entries = wp.zeros(_BUCKET_SLACK * vt_slots, dtype=int, device=device)
+        self.ee_entries = wp.zeros(_BUCKET_SLACK * ee_slots, dtype=int, device=device)
+        self._separators = [  # per slot: normal (3,), support point (3,), (gap, band)
+            wp.zeros(n, dtype=dtype, device=device)
+            for n in (vt_slots, ee_slots)
+            for dtype in (wp.vec3, wp.vec3, wp.vec2)
+        ]
+
+    @property
+    def buckets(self) -> tuple:
+        """The launch inputs that locate the records: starts and entries, vt then ee."""
+        return self.vt_start, self.vt_entries, self.ee_start, self.ee_entries
+
+    def build(self, pos: wp.array, tri_indices: wp.array, edge_indices: wp.array) -> None:
+        """Sort the records now in ``collision_info`` into the buckets and find their
+        separating directions at ``pos`` ((P,) vec3, the positions the detection used)."""
+        info = self.collision_info
+        dim = NUM_THREADS_PER_COLLISION_PRIMITIVE * max(
+            info.vertex_colliding_triangles_buffer_sizes.shape[0],
+            info.edge_colliding_edges_buffer_sizes.shape[0],
+        )
+        self._vt_counts.zero_()
+        self._ee_counts.zero_()
+        for fill in (0, 1):  # count, then (after the starts) write
+            wp.launch(
+                _sort_records,
+                dim=dim,
+                inputs=[
+                    info,
+                    tri_indices,
+                    edge_indices,
+                    self.particle_colors,
+                    self.all_bucket,
+                    fill,
+                    self._vt_counts,
+                    self._ee_counts,
+                    self.vt_entries,
+                    self.ee_entries,
+                ],
+                device=self.device,
+            )
+            if fill == 0:
+                wp.launch(
+                    _bucket_starts,
+                    dim=1,
+                    inputs=[
+                        self.all_bucket + 1,
+                        self._vt_counts,
+                        self._ee_counts,
+                        self.vt_start,
+                        self.ee_start,
+                    ],
+                    device=self.device,
+                )
+        wp.launch(
+            _find_separators,
+            dim=self.workers,
+            inputs=[
+                self.all_bucket,
+                self.workers,
+                pos,
+                tri_indices,
+                edge_indices,
+                info,
+                *self.buckets,
+                *self._separators,
+            ],
+            device=self.device,
+        )
+
+    def truncate(
+        self,
+        bucket: int,
+        pos: wp.array,
+        displacement: wp.array,
+        tri_indices: wp.array,
+        edge_indices: wp.array,
+        gamma: float,
+        truncation_ts: wp.array,
+    ) -> None:
+        """Lower ``truncation_ts`` ((P,) float) so that every record of ``bucket`` keeps its
+        vertices (at ``pos`` + ``displacement``) on their sides of its division plane."""
+        wp.launch(
+            truncate_listed,
+            dim=self.workers,
+            inputs=[
+                bucket,
+                self.workers,
+                pos,
+                displacement,
+                tri_indices,
+                edge_indices,
+                self.collision_info,
+                *self.buckets,
+                *self._separators,
+                gamma,
+            ],
+            outputs=[truncation_ts],
+            device=self.device,
+        )
