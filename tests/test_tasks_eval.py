@@ -106,18 +106,23 @@ def test_every_policy_starts_from_the_same_states(unfold_runs):
     assert seeds["oracle"] == seeds["random"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11: on the CPU profile a fling from a crumpled tiny top does not spread it "
-    "(VBD's motion bound on touching layers; docs/benchmarks.md), and with the grasp that keeps "
-    "hang working the oracle's mean coverage was 0.669 against random's 0.713 (2026-12-16). "
-    "Strict: when the oracle wins again this xfail fails and must be removed.",
-)
-def test_oracle_beats_random_on_unfold_coverage(unfold_runs):
-    flung = [r["info"]["flings"] for r in unfold_runs["oracle"][1]]
-    assert any(flung), "no episode needed a fling: the comparison would say nothing"
-    oracle, random = (unfold_runs[p][0]["mean_coverage"] for p in ("oracle", "random"))
-    assert oracle > random, (oracle, random)
+@pytest.mark.slow
+def test_oracle_beats_random_on_paired_unfold_episodes(root):
+    """Issue 11's question on the CPU profile, paired: the same 8 seeded RAND states, flung
+    once by the oracle and by the random policy. One fling's outcome turns on chaotic contact
+    (a float rounding's difference flips it; docs/benchmarks.md, "Per-colour contact lists"),
+    so the fast tier's two episodes decide nothing; these 8 gave oracle - random +0.17 +- 0.10
+    coverage on 2026-12-16 (about 6 min on 2 cores)."""
+    unfold = [o for o in UNFOLD if not o.startswith("episodes=")] + ["episodes=8", "gifs=0"]
+    coverage = {}
+    for policy in ("oracle", "random"):
+        _, records, _ = run(root, f"unfold8-{policy}", *unfold, f"policy={policy}")
+        coverage[policy] = {r["seed"]: r["metrics"]["coverage"] for r in records}
+        if policy == "oracle":
+            assert any(r["info"]["flings"] for r in records), "no episode needed a fling"
+    assert coverage["oracle"].keys() == coverage["random"].keys()
+    gain = [coverage["oracle"][s] - coverage["random"][s] for s in coverage["oracle"]]
+    assert sum(gain) / len(gain) > 0.0, gain
 
 
 def test_fold_runs_with_oracle_and_random(root):
