@@ -424,8 +424,8 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
     }
     for kind, (slots, pair_colours) in kinds.items():
         assert len(slots) > 100, f"too few {kind} pairs for a test: {len(slots)}"
-        start = getattr(lists, f"{kind}_start").numpy()
-        entries = getattr(lists, f"{kind}_entries").numpy()
+        start = getattr(lists.buckets, f"{kind}_start").numpy()
+        entries = getattr(lists.buckets, f"{kind}_entries").numpy()
         for bucket in range(lists.all_bucket + 1):
             want = slots if bucket == lists.all_bucket else slots[(pair_colours == bucket).any(1)]
             got = entries[start[bucket] : start[bucket + 1]]
@@ -457,7 +457,7 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
         wp.launch(
             accumulate_listed_self_contact,
             dim=lists.workers,
-            inputs=[dt, colour, lists.workers, *head, model.edge_indices, info, *lists.buckets]
+            inputs=[dt, colour, lists.workers, *head, model.edge_indices, info, lists.buckets]
             + list(common),
             outputs=out[1],
         )

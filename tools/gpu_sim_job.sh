@@ -5,13 +5,13 @@
 # On the device machine, after the wheel parts are assembled into /tmp/site (DEVELOPERS.md):
 #   bash tools/gpu_sim_job.sh            # 1 and 64 default tops, ~4-5 min on an H100
 #   WORLDS="1 16" bash tools/gpu_sim_job.sh
-#   JOBS=newton bash tools/gpu_sim_job.sh; JOBS="lists own_colour" bash tools/gpu_sim_job.sh
-#     # (the others start from the states newton saved)
+#   JOBS=lists bash tools/gpu_sim_job.sh; JOBS="newton own_colour" bash tools/gpu_sim_job.sh
+#     # (the others start from the states lists saved: the default settings' drop)
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
 WORLDS=${WORLDS:-1 64}
-JOBS=" ${JOBS:-newton lists own_colour fast} "
+JOBS=" ${JOBS:-lists newton own_colour fast} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
@@ -20,8 +20,8 @@ bench() {  # name, extra bench arguments...
     > $OUT/$name.log 2>&1
   echo "$name: rc=$?" >> $OUT/gpu.txt
 }
-bench newton --worlds $WORLDS --save-state /tmp/start_{worlds}.npz --set cloth.self_contact_lists=false
-bench lists --worlds $WORLDS --state /tmp/start_{worlds}.npz
+bench lists --worlds $WORLDS --save-state /tmp/start_{worlds}.npz
+bench newton --worlds $WORLDS --state /tmp/start_{worlds}.npz --set cloth.self_contact_lists=false
 bench own_colour --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=own_colour
 bench fast --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \

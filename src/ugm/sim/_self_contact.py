@@ -52,6 +52,31 @@ __all__ = ["ColourContactLists"]
 _BUCKET_SLACK = 5  # buckets a record can land in: its (at most 4) distinct colours + "all"
 
 
+@wp.struct
+class Buckets:
+    """Where each bucket's records are: bucket ``b`` is ``entries[start[b]:start[b + 1]]``, each
+    entry a buffer slot; vertex-triangle (``vt_``) and edge-edge (``ee_``) apart."""
+
+    vt_start: wp.array[int]
+    vt_entries: wp.array[int]
+    ee_start: wp.array[int]
+    ee_entries: wp.array[int]
+
+
+@wp.struct
+class Separators:
+    """Per buffer slot, the pair's separating direction at the detection's positions: unit
+    normal (towards the vertex, or the first edge), the support point on the other side, and
+    (gap, band) in sim units (band < 0: no separator, the pair is left unconstrained)."""
+
+    vt_normal: wp.array[wp.vec3]
+    vt_support: wp.array[wp.vec3]
+    vt_gap_eps: wp.array[wp.vec2]
+    ee_normal: wp.array[wp.vec3]
+    ee_support: wp.array[wp.vec3]
+    ee_gap_eps: wp.array[wp.vec2]
+
+
 @wp.func
 def _put(bucket: int, slot: int, fill: int, counts: wp.array[int], entries: wp.array[int]):
     """Count ``slot`` into ``bucket`` (``fill == 0``), or write it at the bucket's cursor."""
@@ -144,21 +169,20 @@ def _sort_records(
 
 @wp.kernel
 def _bucket_starts(
-    buckets: int,
+    bucket_count: int,
     vt_counts: wp.array[int],
     ee_counts: wp.array[int],
-    vt_start: wp.array[int],
-    ee_start: wp.array[int],
+    buckets: Buckets,
 ):
     """Exclusive prefix sums (``start[b]..start[b + 1]`` is bucket ``b``); the counts become the
     fill cursors."""
-    vt_start[0] = 0
-    ee_start[0] = 0
-    for b in range(buckets):
-        vt_start[b + 1] = vt_start[b] + vt_counts[b]
-        ee_start[b + 1] = ee_start[b] + ee_counts[b]
-        vt_counts[b] = vt_start[b]
-        ee_counts[b] = ee_start[b]
+    buckets.vt_start[0] = 0
+    buckets.ee_start[0] = 0
+    for b in range(bucket_count):
+        buckets.vt_start[b + 1] = buckets.vt_start[b] + vt_counts[b]
+        buckets.ee_start[b + 1] = buckets.ee_start[b] + ee_counts[b]
+        vt_counts[b] = buckets.vt_start[b]
+        ee_counts[b] = buckets.ee_start[b]
 
 
 @wp.kernel
@@ -172,10 +196,7 @@ def accumulate_listed_self_contact(
     tri_indices: wp.array2d[wp.int32],
     edge_indices: wp.array2d[wp.int32],
     collision_info: TriMeshCollisionInfo,
-    vt_start: wp.array[int],
-    vt_entries: wp.array[int],
-    ee_start: wp.array[int],
-    ee_entries: wp.array[int],
+    buckets: Buckets,
     collision_radius: float,
     soft_contact_ke: float,
     soft_contact_kd: float,
@@ -187,9 +208,9 @@ def accumulate_listed_self_contact(
 ):
     """Newton's ``accumulate_self_contact_force_and_hessian`` over bucket ``color`` only: the
     contact forces and Hessians on the vertices of colour ``color``."""
-    i = vt_start[color] + wp.tid()
-    while i < vt_start[color + 1]:
-        slot = vt_entries[i]
+    i = buckets.vt_start[color] + wp.tid()
+    while i < buckets.vt_start[color + 1]:
+        slot = buckets.vt_entries[i]
         v = collision_info.vertex_colliding_triangles[2 * slot]
         tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
         a, b, c = tri_indices[tri, 0], tri_indices[tri, 1], tri_indices[tri, 2]
@@ -224,9 +245,9 @@ def accumulate_listed_self_contact(
         i += workers
 
     # edge-edge: only the first edge's side (the second edge's own record gives it its force)
-    i = ee_start[color] + wp.tid()
-    while i < ee_start[color + 1]:
-        slot = ee_entries[i]
+    i = buckets.ee_start[color] + wp.tid()
+    while i < buckets.ee_start[color + 1]:
+        slot = buckets.ee_entries[i]
         e1 = collision_info.edge_colliding_edges[2 * slot]
         e2 = collision_info.edge_colliding_edges[2 * slot + 1]
         v1, v2 = edge_indices[e1, 2], edge_indices[e1, 3]
@@ -276,23 +297,15 @@ def _find_separators(
     tri_indices: wp.array2d[wp.int32],
     edge_indices: wp.array2d[wp.int32],
     collision_info: TriMeshCollisionInfo,
-    vt_start: wp.array[int],
-    vt_entries: wp.array[int],
-    ee_start: wp.array[int],
-    ee_entries: wp.array[int],
-    vt_normal: wp.array[wp.vec3],
-    vt_support: wp.array[wp.vec3],
-    vt_gap_eps: wp.array[wp.vec2],
-    ee_normal: wp.array[wp.vec3],
-    ee_support: wp.array[wp.vec3],
-    ee_gap_eps: wp.array[wp.vec2],
+    buckets: Buckets,
+    separators: Separators,
 ):
     """Every record's separating direction at ``pos`` (the detection's positions), by buffer
     slot: normal, the support point on its negative side, gap and band (band < 0: none, the
     pair is left unconstrained as in Newton)."""
-    i = vt_start[bucket] + wp.tid()
-    while i < vt_start[bucket + 1]:
-        slot = vt_entries[i]
+    i = buckets.vt_start[bucket] + wp.tid()
+    while i < buckets.vt_start[bucket + 1]:
+        slot = buckets.vt_entries[i]
         v = collision_info.vertex_colliding_triangles[2 * slot]
         tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
         pv = pos[v]
@@ -301,14 +314,14 @@ def _find_separators(
         valid, n, _vertex_support, support, gap, _candidate = find_vertex_triangle_separator(
             pv, p1, p2, p3, wp.vec3(0.0), eps
         )
-        vt_normal[slot] = n
-        vt_support[slot] = support
-        vt_gap_eps[slot] = wp.vec2(gap, wp.where(valid, eps, -1.0))
+        separators.vt_normal[slot] = n
+        separators.vt_support[slot] = support
+        separators.vt_gap_eps[slot] = wp.vec2(gap, wp.where(valid, eps, -1.0))
         i += workers
 
-    i = ee_start[bucket] + wp.tid()
-    while i < ee_start[bucket + 1]:
-        slot = ee_entries[i]
+    i = buckets.ee_start[bucket] + wp.tid()
+    while i < buckets.ee_start[bucket + 1]:
+        slot = buckets.ee_entries[i]
         e1 = collision_info.edge_colliding_edges[2 * slot]
         e2 = collision_info.edge_colliding_edges[2 * slot + 1]
         pa0, pa1 = pos[edge_indices[e1, 2]], pos[edge_indices[e1, 3]]
@@ -317,9 +330,9 @@ def _find_separators(
         valid, n, _edge_support, support, gap, _candidate = find_edge_edge_separator(
             pa0, pa1, pb0, pb1, wp.vec3(0.0), eps
         )
-        ee_normal[slot] = n
-        ee_support[slot] = support
-        ee_gap_eps[slot] = wp.vec2(gap, wp.where(valid, eps, -1.0))
+        separators.ee_normal[slot] = n
+        separators.ee_support[slot] = support
+        separators.ee_gap_eps[slot] = wp.vec2(gap, wp.where(valid, eps, -1.0))
         i += workers
 
 
@@ -349,26 +362,18 @@ def truncate_listed(
     tri_indices: wp.array2d[wp.int32],
     edge_indices: wp.array2d[wp.int32],
     collision_info: TriMeshCollisionInfo,
-    vt_start: wp.array[int],
-    vt_entries: wp.array[int],
-    ee_start: wp.array[int],
-    ee_entries: wp.array[int],
-    vt_normal: wp.array[wp.vec3],
-    vt_support: wp.array[wp.vec3],
-    vt_gap_eps: wp.array[wp.vec2],
-    ee_normal: wp.array[wp.vec3],
-    ee_support: wp.array[wp.vec3],
-    ee_gap_eps: wp.array[wp.vec2],
+    buckets: Buckets,
+    separators: Separators,
     gamma: float,
     truncation_t_out: wp.array[float],
 ):
     """Newton's ``apply_planar_truncation_parallel_by_collision`` over one bucket's records:
     each pair's division plane (its direction from ``_find_separators``), every one of its
     four vertices cut to its side. ``pos``: the detection's positions."""
-    i = ee_start[bucket] + wp.tid()
-    while i < ee_start[bucket + 1]:
-        slot = ee_entries[i]
-        eps = ee_gap_eps[slot][1]
+    i = buckets.ee_start[bucket] + wp.tid()
+    while i < buckets.ee_start[bucket + 1]:
+        slot = buckets.ee_entries[i]
+        eps = separators.ee_gap_eps[slot][1]
         if eps > 0.0:
             e1 = collision_info.edge_colliding_edges[2 * slot]
             e2 = collision_info.edge_colliding_edges[2 * slot + 1]
@@ -376,11 +381,16 @@ def truncate_listed(
             b0, b1 = edge_indices[e2, 2], edge_indices[e2, 3]
             da0, da1 = displacement_in[a0], displacement_in[a1]
             db0, db1 = displacement_in[b0], displacement_in[b1]
-            n = ee_normal[slot]  # towards the first edge
+            n = separators.ee_normal[slot]  # towards the first edge
             approach_a = wp.max(wp.vec3(-wp.dot(n, da0), -wp.dot(n, da1), 0.0))
             approach_b = wp.max(wp.vec3(wp.dot(n, db0), wp.dot(n, db1), 0.0))
             d, _lmbd = place_dat_division_plane(
-                n, ee_support[slot], ee_gap_eps[slot][0], approach_a, approach_b, eps
+                n,
+                separators.ee_support[slot],
+                separators.ee_gap_eps[slot][0],
+                approach_a,
+                approach_b,
+                eps,
             )
             _cut(a0, pos[a0], da0, n, d, gamma, eps, truncation_t_out)
             _cut(a1, pos[a1], da1, n, d, gamma, eps, truncation_t_out)
@@ -388,21 +398,26 @@ def truncate_listed(
             _cut(b1, pos[b1], db1, -n, d, gamma, eps, truncation_t_out)
         i += workers
 
-    i = vt_start[bucket] + wp.tid()
-    while i < vt_start[bucket + 1]:
-        slot = vt_entries[i]
-        eps = vt_gap_eps[slot][1]
+    i = buckets.vt_start[bucket] + wp.tid()
+    while i < buckets.vt_start[bucket + 1]:
+        slot = buckets.vt_entries[i]
+        eps = separators.vt_gap_eps[slot][1]
         if eps > 0.0:
             v = collision_info.vertex_colliding_triangles[2 * slot]
             tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
             ta, tb, tc = tri_indices[tri, 0], tri_indices[tri, 1], tri_indices[tri, 2]
             dv = displacement_in[v]
             d1, d2, d3 = displacement_in[ta], displacement_in[tb], displacement_in[tc]
-            n = vt_normal[slot]  # towards the vertex
+            n = separators.vt_normal[slot]  # towards the vertex
             approach_v = wp.max(-wp.dot(n, dv), 0.0)
             approach_t = wp.max(wp.vec4(wp.dot(n, d1), wp.dot(n, d2), wp.dot(n, d3), 0.0))
             d, _lmbd = place_dat_division_plane(
-                n, vt_support[slot], vt_gap_eps[slot][0], approach_v, approach_t, eps
+                n,
+                separators.vt_support[slot],
+                separators.vt_gap_eps[slot][0],
+                approach_v,
+                approach_t,
+                eps,
             )
             _cut(v, pos[v], dv, n, d, gamma, eps, truncation_t_out)
             _cut(ta, pos[ta], d1, -n, d, gamma, eps, truncation_t_out)
@@ -423,9 +438,9 @@ class ColourContactLists:
         device: Warp device.
 
     Attributes:
-        vt_start, ee_start: ``(colour_count + 2,) int`` bucket ``b`` is entries
-            ``start[b]..start[b + 1]``.
-        vt_entries, ee_entries: ``(5 x buffer capacity,) int`` buffer slots, bucket by bucket.
+        buckets: the ``Buckets`` (starts ``(colour_count + 2,)``, entries ``(5 x buffer
+            capacity,)`` of each kind).
+        separators: the ``Separators`` of every buffer slot.
         workers: threads of every launch over a bucket (each strides over its records).
     """
 
@@ -435,25 +450,21 @@ class ColourContactLists:
         self.all_bucket = colour_count
         self.device = wp.get_device(device)
         self.workers = self.device.sm_count * 1024 if self.device.is_cuda else 1
-        buckets = colour_count + 1
-        self._vt_counts = wp.zeros(buckets, dtype=int, device=device)
-        self._ee_counts = wp.zeros(buckets, dtype=int, device=device)
-        self.vt_start = wp.zeros(buckets + 1, dtype=int, device=device)
-        self.ee_start = wp.zeros(buckets + 1, dtype=int, device=device)
+        self._vt_counts = wp.zeros(colour_count + 1, dtype=int, device=device)
+        self._ee_counts = wp.zeros(colour_count + 1, dtype=int, device=device)
         vt_slots = collision_info.vertex_colliding_triangles.shape[0] // 2
         ee_slots = collision_info.edge_colliding_edges.shape[0] // 2
-        self.vt_entries = wp.zeros(_BUCKET_SLACK * vt_slots, dtype=int, device=device)
-        self.ee_entries = wp.zeros(_BUCKET_SLACK * ee_slots, dtype=int, device=device)
-        self._separators = [  # per slot: normal (3,), support point (3,), (gap, band)
-            wp.zeros(n, dtype=dtype, device=device)
-            for n in (vt_slots, ee_slots)
-            for dtype in (wp.vec3, wp.vec3, wp.vec2)
-        ]
-
-    @property
-    def buckets(self) -> tuple:
-        """The launch inputs that locate the records: starts and entries, vt then ee."""
-        return self.vt_start, self.vt_entries, self.ee_start, self.ee_entries
+        self.buckets = Buckets()
+        self.buckets.vt_start = wp.zeros(colour_count + 2, dtype=int, device=device)
+        self.buckets.ee_start = wp.zeros(colour_count + 2, dtype=int, device=device)
+        self.buckets.vt_entries = wp.zeros(_BUCKET_SLACK * vt_slots, dtype=int, device=device)
+        self.buckets.ee_entries = wp.zeros(_BUCKET_SLACK * ee_slots, dtype=int, device=device)
+        self.separators = Separators()
+        for kind, slots in (("vt", vt_slots), ("ee", ee_slots)):
+            for field, dtype in (("normal", wp.vec3), ("support", wp.vec3), ("gap_eps", wp.vec2)):
+                setattr(
+                    self.separators, f"{kind}_{field}", wp.zeros(slots, dtype=dtype, device=device)
+                )
 
     def build(self, pos: wp.array, tri_indices: wp.array, edge_indices: wp.array) -> None:
         """Sort the records now in ``collision_info`` into the buckets and find their
@@ -478,8 +489,8 @@ class ColourContactLists:
                     fill,
                     self._vt_counts,
                     self._ee_counts,
-                    self.vt_entries,
-                    self.ee_entries,
+                    self.buckets.vt_entries,
+                    self.buckets.ee_entries,
                 ],
                 device=self.device,
             )
@@ -491,8 +502,7 @@ class ColourContactLists:
                         self.all_bucket + 1,
                         self._vt_counts,
                         self._ee_counts,
-                        self.vt_start,
-                        self.ee_start,
+                        self.buckets,
                     ],
                     device=self.device,
                 )
@@ -506,8 +516,8 @@ class ColourContactLists:
                 tri_indices,
                 edge_indices,
                 info,
-                *self.buckets,
-                *self._separators,
+                self.buckets,
+                self.separators,
             ],
             device=self.device,
         )
@@ -535,8 +545,8 @@ class ColourContactLists:
                 tri_indices,
                 edge_indices,
                 self.collision_info,
-                *self.buckets,
-                *self._separators,
+                self.buckets,
+                self.separators,
                 gamma,
             ],
             outputs=[truncation_ts],

@@ -188,7 +188,7 @@ class TruncatingVBD(newton.solvers.SolverVBD):
                     model.tri_indices,
                     model.edge_indices,
                     self.trimesh_collision_info,
-                    *lists.buckets,
+                    lists.buckets,
                     self.particle_self_contact_margin,
                     model.soft_contact_ke,
                     model.soft_contact_kd,
