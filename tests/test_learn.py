@@ -207,3 +207,22 @@ def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
     cfg = conf.compose("eval_corr", [f"ckpt={out['ckpt']}", f"selfplay_dir={tmp_path / 'nowhere'}"])
     with pytest.raises(FileNotFoundError, match="set selfplay_dir="):
         run_eval(cfg, tmp_path)
+
+
+def test_wandb_logger_stays_offline_after_another_run_in_the_process(tmp_path):
+    """An evaluation's offline wandb run first (wandb then ignores a later ``WANDB_MODE``, which
+    is how Lightning's ``offline=True`` speaks), then the training's logger: still offline,
+    never a login prompt."""
+    import wandb
+
+    from ugm import conf
+    from ugm.train import make_loggers
+
+    os.environ.setdefault("WANDB_SILENT", "true")
+    wandb.init(mode="offline", dir=str(tmp_path), project="ugm").finish()
+    cfg = conf.compose("train", ["experiment=smoke"])
+    *_, logger = make_loggers(cfg, tmp_path, ablation="full")
+    try:
+        assert logger.experiment.settings.mode == "offline"
+    finally:
+        logger.experiment.finish()

@@ -83,6 +83,29 @@ def build_phases(cfg: DictConfig) -> list:
     return phases
 
 
+def make_loggers(cfg, run_dir: Path, *, ablation: str) -> list:
+    """The run's Lightning loggers: CSV (``logger.csv``) and wandb in ``logger.wandb.mode``
+    (offline by default; none when ``disabled``), both under ``run_dir``."""
+    from lightning.pytorch.loggers import CSVLogger, WandbLogger
+
+    loggers = [CSVLogger(run_dir, name="csv")] if cfg.logger.csv else []
+    if cfg.logger.wandb.mode != "disabled":
+        loggers.append(
+            WandbLogger(
+                project=cfg.logger.wandb.project,
+                save_dir=str(run_dir),
+                offline=cfg.logger.wandb.mode == "offline",
+                # Lightning says offline through WANDB_MODE, which wandb reads only at its first
+                # init in a process: after an evaluation's run in the same process it would ask
+                # for a login. The mode given to wandb.init holds whatever ran before.
+                mode=cfg.logger.wandb.mode,
+                job_type="train",
+                config={**OmegaConf.to_container(cfg, resolve=True), "ablation": ablation},
+            )
+        )
+    return loggers
+
+
 def run(cfg: DictConfig, run_dir: Path) -> dict:
     """Runs every stage; returns what each produced."""
     import lightning as L
@@ -132,22 +155,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     resume = resumable_checkpoint(run_dir, key) if cfg.resume == "auto" else cfg.resume
     if resume:
         log.info("resuming from %s", resume)
-    loggers = [L.pytorch.loggers.CSVLogger(run_dir, name="csv")] if cfg.logger.csv else []
-    if cfg.logger.wandb.mode != "disabled":
-        from lightning.pytorch.loggers import WandbLogger
-
-        loggers.append(
-            WandbLogger(
-                project=cfg.logger.wandb.project,
-                save_dir=str(run_dir),
-                offline=cfg.logger.wandb.mode == "offline",
-                job_type="train",
-                config={
-                    **OmegaConf.to_container(cfg, resolve=True),
-                    "ablation": ablation_name(phase_names),
-                },
-            )
-        )
+    loggers = make_loggers(cfg, run_dir, ablation=ablation_name(phase_names))
     checkpoints = L.pytorch.callbacks.ModelCheckpoint(
         dirpath=run_dir / "checkpoints",
         save_last=True,
