@@ -460,11 +460,12 @@ class ColourContactLists:
         self.buckets.vt_entries = wp.zeros(_BUCKET_SLACK * vt_slots, dtype=int, device=device)
         self.buckets.ee_entries = wp.zeros(_BUCKET_SLACK * ee_slots, dtype=int, device=device)
         self.separators = Separators()
-        for kind, slots in (("vt", vt_slots), ("ee", ee_slots)):
-            for field, dtype in (("normal", wp.vec3), ("support", wp.vec3), ("gap_eps", wp.vec2)):
-                setattr(
-                    self.separators, f"{kind}_{field}", wp.zeros(slots, dtype=dtype, device=device)
-                )
+        self.separators.vt_normal = wp.zeros(vt_slots, dtype=wp.vec3, device=device)
+        self.separators.vt_support = wp.zeros(vt_slots, dtype=wp.vec3, device=device)
+        self.separators.vt_gap_eps = wp.zeros(vt_slots, dtype=wp.vec2, device=device)
+        self.separators.ee_normal = wp.zeros(ee_slots, dtype=wp.vec3, device=device)
+        self.separators.ee_support = wp.zeros(ee_slots, dtype=wp.vec3, device=device)
+        self.separators.ee_gap_eps = wp.zeros(ee_slots, dtype=wp.vec2, device=device)
 
     def build(self, pos: wp.array, tri_indices: wp.array, edge_indices: wp.array) -> None:
         """Sort the records now in ``collision_info`` into the buckets and find their
