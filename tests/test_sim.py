@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
@@ -152,6 +154,65 @@ def test_invalid_pick_is_reported_per_world(two_worlds):
         sim.pick_place(np.zeros((3, 1, 3)), np.zeros((3, 1, 3)))
     with pytest.raises(ValueError, match="NaN"):
         sim.pick_place(np.full((2, 1, 3), np.nan), np.zeros((2, 1, 3)))
+
+
+def test_play_of_one_world_is_the_primitive(sim, top):
+    """One world's move through ``play`` is bit for bit the all-worlds primitive."""
+    q = sim.positions()[0]
+    pick = q[[top.keypoints["left_shoulder"]]]
+    place = pick + [0.1, 0.05, 0.0]
+    sim.reset()
+    sim.pick_place(pick[None], place[None], lift_height=0.05, settle=False)
+    sim.settle(max_frames=3)
+    primitive = sim.positions()[0]
+    sim.reset()
+    move = sim.pick_place_move(0, pick, place, lift_height=0.05)
+    move = dataclasses.replace(move, settle_frames=3)
+    moves, results = [move], []
+    frames = sim.play(lambda w: moves.pop() if moves else None, lambda w, r: results.append(r))
+    assert len(results) == 1 and results[0].valid and frames == results[0].frames
+    np.testing.assert_array_equal(sim.positions()[0], primitive)
+    with pytest.raises(ValueError, match=r"pick must have shape \(A, 3\)"):
+        sim.pick_place_move(0, np.zeros((1, 1, 3)), place)
+
+
+def test_play_runs_each_world_at_its_own_pace(two_worlds):
+    """With recycling a world starts its next move the frame its last one settled, while the
+    other world still moves; in lockstep each round waits for the slower world."""
+    sim = two_worlds
+
+    def schedule(lockstep: bool):
+        sim.reset()
+        lengths = {0: [0.05, 0.6], 1: [0.6, 0.05]}  # m of carry: a short and a long move each
+        settled = []  # (world, frame it settled, its result)
+
+        def next_move(w):
+            if not lengths[w]:
+                return None
+            q = sim.positions()[w]
+            pick = q[[int(np.argmax(q[:, 0]))]]  # the rightmost point, carried to the right
+            move = sim.pick_place_move(w, pick, pick + [lengths[w].pop(0), 0, 0], lift_height=0.03)
+            return dataclasses.replace(move, settle_frames=2)
+
+        start = sim.frames_simulated
+        frames = sim.play(
+            next_move,
+            lambda w, r: settled.append((w, sim.frames_simulated - start, r)),
+            lockstep=lockstep,
+        )
+        assert all(r.valid and r.measured["settle_frames"] <= 2 for *_, r in settled), settled
+        return frames, settled
+
+    frames, settled = schedule(lockstep=False)
+    for w in (0, 1):  # each world's moves follow each other without a gap
+        ends = [at for v, at, _ in settled if v == w]
+        assert ends == np.cumsum([r.frames for v, _, r in settled if v == w]).tolist()
+    assert frames == max(at for _, at, _ in settled)
+    lockstep_frames, rounds = schedule(lockstep=True)
+    assert [w for w, *_ in rounds] == [0, 1, 1, 0]  # the short move settles first each round
+    first_round = max(at for _, at, _ in rounds[:2])
+    assert rounds[2][1] == first_round + rounds[2][2].frames  # waited for the slower world
+    assert lockstep_frames > frames
 
 
 def test_a_point_on_a_triangle_is_grasped_with_that_triangle(top):

@@ -6,12 +6,13 @@
 #   bash tools/gpu_sim_job.sh            # 1 and 64 default tops, ~4-5 min on an H100
 #   WORLDS="1 16" bash tools/gpu_sim_job.sh
 #   JOBS=lists bash tools/gpu_sim_job.sh; JOBS="newton own_colour" bash tools/gpu_sim_job.sh
+#   JOBS=selfplay bash tools/gpu_sim_job.sh  # self-play samples/s only (ugm.data.bench)
 #     # (the others start from the states lists saved: the default settings' drop)
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
 WORLDS=${WORLDS:-1 64}
-JOBS=" ${JOBS:-lists newton own_colour fast} "
+JOBS=" ${JOBS:-lists newton own_colour fast selfplay} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
@@ -26,4 +27,14 @@ bench own_colour --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-world
   --set cloth.self_contact_truncation=own_colour
 bench fast --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=iteration cloth.color_bending=false
+# self-play samples/s, recycling worlds against lockstep: gpu_quick's data (52 tiny tops, the
+# light physics) and the default physics on default tops
+if [[ $JOBS == *" selfplay "* ]]; then
+  python3 -m ugm.data.bench --device cuda:0 --profile cpu --resolution tiny --worlds 52 \
+    --states 3 --out $OUT/selfplay_quick.json > $OUT/selfplay_quick.log 2>&1
+  echo "selfplay_quick: rc=$?" >> $OUT/gpu.txt
+  python3 -m ugm.data.bench --device cuda:0 --worlds ${SELFPLAY_WORLDS:-16} --states 2 \
+    --out $OUT/selfplay_default.json > $OUT/selfplay_default.log 2>&1
+  echo "selfplay_default: rc=$?" >> $OUT/gpu.txt
+fi
 cat $OUT/gpu.txt

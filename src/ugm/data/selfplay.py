@@ -5,9 +5,13 @@ before it: a random one-arm pick-and-place of a keypoint (``GarmentSim.random_de
 paper's self-play) or, with probability ``drop_probability``, a drop from a random height. After
 every move the top-down camera records the garment. One shard per garment (``ugm.data.shards``).
 
-Garments are simulated ``worlds`` at a time in one ``GarmentSim`` (on a GPU, many), and on the
-CPU ``workers`` processes share the garments (Warp runs one CPU thread per process). A shard is
-written atomically when its garment is done; a rerun skips garments whose shard exists.
+Garments are simulated ``worlds`` at a time in one ``GarmentSim`` (on a GPU, many), each world
+at its own pace (``GarmentSim.play``): a world whose move has settled is observed and starts its
+next move while the others still move, so no world waits for the slowest (``recycle``). Each
+garment draws its moves from its own generator (``[seed, garment seed]``), so its data does not
+depend on which garments share its simulator. On the CPU ``workers`` processes share the
+garments (Warp runs one CPU thread per process). A shard is written atomically when its garment
+is done; a rerun skips garments whose shard exists.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import json
 import logging
 import multiprocessing
 import os
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,6 +36,8 @@ from ugm.garments import Garment
 
 log = logging.getLogger("ugm.data")
 
+SCHEME = 2  # how self-play draws its moves; data made under another scheme is not reused
+
 
 @dataclass(frozen=True)
 class SelfPlayConfig:
@@ -43,6 +50,8 @@ class SelfPlayConfig:
         drop_height: (low, high) drop heights, m.
         worlds: garments simulated at once in one simulator.
         workers: processes (each with its own simulator); use 1 on a GPU.
+        recycle: a world starts its next move as soon as its own has settled; ``False``
+            waits until every world's move has settled (lockstep, for comparison).
         seed: base seed of the moves and the camera sampling.
         part, parts: this run makes garments ``part``, ``part + parts``, ... of each split
             only, so ``parts`` runs (e.g. a Hydra multirun over ``part``, one per machine)
@@ -55,6 +64,7 @@ class SelfPlayConfig:
     drop_height: tuple[float, float] = (0.3, 0.6)
     worlds: int = 1
     workers: int = 1
+    recycle: bool = True
     seed: int = 0
     part: int = 0
     parts: int = 1
@@ -64,6 +74,8 @@ class SelfPlayConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"self-play {name} must be an int >= 1, got {value!r}")
+        if not isinstance(self.recycle, bool):
+            raise ValueError(f"self-play recycle must be true or false, got {self.recycle!r}")
         if not 0 <= self.part < self.parts:
             raise ValueError(f"self-play part must be in [0, parts={self.parts}), got {self.part}")
         if not 0.0 <= self.drop_probability <= 1.0:
@@ -124,12 +136,13 @@ def generate_selfplay(
         progress: show a progress bar (garments/s).
     """
     shaping = {
+        "scheme": SCHEME,
         "garments": garment_set.name,
         "sim": {k: v for k, v in sim_config.items() if k != "device"},
         "selfplay": {
             k: v
             for k, v in asdict(config).items()
-            if k not in ("worlds", "workers", "part", "parts")
+            if k not in ("worlds", "workers", "recycle", "part", "parts")
         },
     }
     digest = hashlib.sha1(json.dumps(shaping, sort_keys=True).encode()).hexdigest()[:10]
@@ -148,60 +161,79 @@ def generate_selfplay(
         if i % config.parts == config.part and not shard.exists()
     ]
     batches = [todo[i : i + config.worlds] for i in range(0, len(todo), config.worlds)]
-    bar = tqdm(total=len(todo), desc="self-play", unit="garment", disable=not progress)
+    bar = tqdm(
+        total=len(todo) * config.states, desc="self-play", unit="sample", disable=not progress
+    )
     if config.workers == 1 or len(batches) <= 1:
         for batch in batches:
-            _simulate_batch(batch, sim_config, config)
-            bar.update(len(batch))
+            _simulate_batch(batch, sim_config, config, progress=bar.update)
     else:
         spawn = multiprocessing.get_context("spawn")  # Warp and CUDA do not survive a fork
         with ProcessPoolExecutor(config.workers, mp_context=spawn) as pool:
             futures = {pool.submit(_simulate_batch, b, sim_config, config): b for b in batches}
             for future in as_completed(futures):
                 future.result()
-                bar.update(len(futures[future]))
+                bar.update(len(futures[future]) * config.states)
     bar.close()
     if config.parts > 1:
         shard_splits = {k: [p for p in v if p.exists()] for k, v in shard_splits.items()}
     return SelfPlaySet(directory, shard_splits)
 
 
-def _simulate_batch(batch: list[tuple[Path, Path]], sim_config: dict, config: SelfPlayConfig):
-    """Runs self-play on one batch of garments in one simulator and writes their shards."""
+def _simulate_batch(
+    batch: list[tuple[Path, Path]], sim_config: dict, config: SelfPlayConfig, *, progress=None
+) -> dict:
+    """Runs self-play on one batch of garments in one simulator and writes their shards;
+    ``progress(n)`` is told of every n moves done. Returns what it did: ``frames`` simulated,
+    ``moves`` made, ``build_s`` and ``play_s`` (seconds building the simulator, then playing)."""
     from ugm.sim import GarmentSim  # imported here: worker processes start from scratch
 
     garments = [Garment.load(garment_path) for garment_path, _ in batch]
+    start = time.perf_counter()
     sim = GarmentSim(garments, config=sim_config)
-    W = len(garments)
-    batch_seed = [config.seed, garments[0].seed]
-    rng = np.random.default_rng(batch_seed)
-    states: list[list[tuple]] = [[] for _ in range(W)]  # per world: (observation, action, kind)
-    alive = np.ones(W, dtype=bool)
+    build_s = time.perf_counter() - start
+    rngs = [np.random.default_rng([config.seed, g.seed]) for g in garments]
+    states: list[list[tuple]] = [[] for _ in garments]  # per world: (observation, q, action, kind)
+    moves_made = [0] * len(garments)
+    kinds = [""] * len(garments)
 
-    def record(results, kind: str, move: int) -> None:
-        observations = sim.observe(config.points, seed=int(rng.integers(2**31)))
-        positions = sim.positions()
-        for w in range(W):
-            r = results[w] if results is not None else None
-            if r is not None and not r.valid:
-                log.warning("garment %d, move %d (%s): %s", garments[w].seed, move, kind, r.reason)
-                alive[w] &= not sim.diverged[w]
-                continue
-            if not alive[w] or len(observations[w].points) == 0:
-                continue
-            action = np.full((2, 3), np.nan, dtype=np.float32)
-            if r is not None:
-                action[0], action[1] = r.pick[0], r.place[0]
-            states[w].append((observations[w], positions[w], action, kind))
+    def observe(w: int, action: np.ndarray, kind: str) -> None:
+        [observation] = sim.observe(config.points, seed=int(rngs[w].integers(2**31)), worlds=[w])
+        if len(observation.points):
+            states[w].append((observation, sim.positions()[w], action, kind))
 
-    record(None, "flat", 0)
-    for move in range(1, config.states + 1):
+    def next_move(w: int):
+        if moves_made[w] == config.states or sim.diverged[w]:
+            return None
+        moves_made[w] += 1
+        rng = rngs[w]
         if rng.random() < config.drop_probability:
-            height = float(rng.uniform(*config.drop_height))
-            results, kind = sim.drop(height=height, seed=int(rng.integers(2**31))), "drop"
-        else:
-            results, kind = sim.random_deform(1, seed=int(rng.integers(2**31))), "pick_place"
-        record(results, kind, move)
+            kinds[w] = "drop"
+            return sim.drop_move(w, height=float(rng.uniform(*config.drop_height)), rng=rng)
+        kinds[w] = "pick_place"
+        return sim.random_pick_place_move(w, rng=rng)
+
+    def on_settled(w: int, result) -> None:
+        if progress is not None:
+            progress(1)
+        if not result.valid:
+            log.warning(
+                "garment %d, move %d (%s): %s",
+                garments[w].seed,
+                moves_made[w],
+                kinds[w],
+                result.reason,
+            )
+            return
+        observe(w, np.stack([result.pick[0], result.place[0]]), kinds[w])
+
+    start = time.perf_counter()
+    for w in range(len(garments)):
+        observe(w, np.full((2, 3), np.nan, dtype=np.float32), "flat")
+    frames = sim.play(next_move, on_settled, lockstep=not config.recycle)
+    play_s = time.perf_counter() - start
+    if progress is not None:  # moves a diverged world never made
+        progress(sum(config.states - m for m in moves_made))
     for w, (garment, (_, shard_path)) in enumerate(zip(garments, batch, strict=True)):
         observed = states[w]
         Shard(
@@ -215,3 +247,4 @@ def _simulate_batch(batch: list[tuple[Path, Path]], sim_config: dict, config: Se
             actions=np.stack([a for *_, a, _ in observed]),
             action_kinds=[k for *_, k in observed],
         ).save(shard_path)
+    return {"frames": frames, "moves": sum(moves_made), "build_s": build_s, "play_s": play_s}

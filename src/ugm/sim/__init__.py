@@ -7,7 +7,7 @@ This is the only package of ugm that imports warp or newton.
 from ugm.sim import metrics
 from ugm.sim.camera import CameraConfig, Observation, TopDownCamera
 from ugm.sim.config import ClothConfig, GripperConfig, RackConfig, SimConfig
-from ugm.sim.sim import ActionResult, GarmentSim
+from ugm.sim.sim import ActionResult, GarmentSim, Move
 
 __all__ = [
     "ActionResult",
@@ -15,6 +15,7 @@ __all__ = [
     "ClothConfig",
     "GarmentSim",
     "GripperConfig",
+    "Move",
     "Observation",
     "RackConfig",
     "SimConfig",

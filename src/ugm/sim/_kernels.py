@@ -10,7 +10,8 @@ def drive_grasped(
     grasp_slot: wp.array[wp.int32],  # (P,) gripper slot of each particle, -1 if free
     grasp_offset: wp.array[wp.vec3],  # (P,) particle minus gripper point at grasp time
     path: wp.array2d[wp.vec3],  # (frames + 1, slots) gripper point at each frame boundary
-    frame: wp.array[wp.int32],  # (1,) current frame
+    frame: wp.array[wp.int32],  # (W,) each world's current frame of its path
+    arms: int,  # gripper slots per world: slot s belongs to world s // arms
     alpha: float,  # fraction of the frame done at the end of this substep
     frame_dt: float,
     q: wp.array[wp.vec3],
@@ -22,7 +23,7 @@ def drive_grasped(
     slot = grasp_slot[p]
     if slot < 0:
         return
-    f = frame[0]
+    f = frame[slot // arms]
     a = path[f, slot]
     b = path[f + 1, slot]
     q[p] = a + alpha * (b - a) + grasp_offset[p]
@@ -31,9 +32,11 @@ def drive_grasped(
 
 @wp.kernel
 def advance_frame(frame: wp.array[wp.int32], last: wp.array[wp.int32]):
-    """Moves the gripper paths on by one frame, stopping at the last one."""
-    if frame[0] < last[0]:
-        frame[0] = frame[0] + 1
+    """Moves each world's gripper path (one thread per world) on by one frame, stopping at
+    its last one."""
+    w = wp.tid()
+    if frame[w] < last[w]:
+        frame[w] = frame[w] + 1
 
 
 @wp.kernel

@@ -248,6 +248,7 @@ class TopDownCamera:
         n_points: int,
         *,
         seed: int,
+        worlds: list[int] | None = None,
     ) -> list[Observation]:
         """Renders each world's cloth and samples a point cloud from it.
 
@@ -261,6 +262,8 @@ class TopDownCamera:
                 ``round(drop_fraction * n_points)`` of them at random.
             seed: seeds the sampling and noise; world ``w`` uses ``default_rng([seed, w])``, so
                 the same seed, world index and scene give the same observation.
+            worlds: the world index of each entry (default ``0, 1, ...``), e.g. to observe a
+                few worlds of a scene.
 
         Returns:
             One :class:`Observation` per world, in order.
@@ -280,9 +283,15 @@ class TopDownCamera:
             raise ValueError(f"n_points must be an int >= 1, got {n_points!r}")
         if not isinstance(seed, int | np.integer) or seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+        worlds = range(len(positions)) if worlds is None else list(worlds)
+        if len(worlds) != len(positions):
+            raise ValueError(
+                f"worlds must name one world per entry of positions ({len(positions)}), "
+                f"got {len(worlds)}"
+            )
         return [
-            self._observe_world(w, p, f, int(n_points), int(seed))
-            for w, (p, f) in enumerate(zip(positions, faces, strict=True))
+            self._observe_world(int(w), p, f, int(n_points), int(seed))
+            for w, p, f in zip(worlds, positions, faces, strict=True)
         ]
 
     def _observe_world(self, world, positions, faces, n_points, seed) -> Observation:

@@ -27,7 +27,7 @@ from ugm.sim._vbd import TruncatingVBD
 from ugm.sim.camera import Observation, TopDownCamera
 from ugm.sim.config import SimConfig
 
-__all__ = ["ActionResult", "GarmentSim"]
+__all__ = ["ActionResult", "GarmentSim", "Move"]
 
 _ACTIVE = int(newton.ParticleFlags.ACTIVE)
 _SELF_CONTACT = newton.solvers.SolverBase.CollisionSlot.SOFT_SELF_CONTACT
@@ -60,6 +60,25 @@ class ActionResult:
     pick: np.ndarray | None = None
     place: np.ndarray | None = None
     measured: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Move:
+    """One world's grasp, gripper path, release and settling, as :meth:`GarmentSim.play` runs
+    it; made by :meth:`GarmentSim.pick_place_move`, :meth:`~GarmentSim.drop_move` or
+    :meth:`~GarmentSim.random_pick_place_move`.
+
+    Attributes:
+        kind: what the move is (``"pick_place"``, ``"drop"``), for the caller's records.
+        pick: (A, 3) grasp points, m, A = 1 or 2 arms.
+        path: (F + 1, A, 3) gripper positions at the F frame boundaries of the motion, m.
+        settle_frames: at most this many frames of settling after the release.
+    """
+
+    kind: str
+    pick: np.ndarray
+    path: np.ndarray
+    settle_frames: int
 
 
 @contextlib.contextmanager
@@ -186,11 +205,20 @@ class GarmentSim:
         self._grasp_slot = wp.full(P, -1, dtype=wp.int32, device=self.device)
         self._grasp_offset = wp.zeros(P, dtype=wp.vec3, device=self.device)
         self._held = np.zeros(P, dtype=bool)  # held by a gripper since the last reset
+        # host mirrors of the gripper state, uploaded whole when a grasp, release or path changes
+        self._slot_host = np.full(P, -1, dtype=np.int32)  # (P,) gripper slot, -1: free
+        self._offset_host = np.zeros((P, 3), dtype=np.float32)  # (P, 3) from the gripper
+        # gripper paths in the shared scene, internal units: (frames + 1, W * MAX_ARMS, 3)
+        self._path_host = np.zeros(
+            (_MAX_PATH_FRAMES + 1, self.world_count * _MAX_ARMS, 3), dtype=np.float32
+        )
         self._path = wp.zeros(
             (_MAX_PATH_FRAMES + 1, self.world_count * _MAX_ARMS), dtype=wp.vec3, device=self.device
         )
-        self._frame = wp.zeros(1, dtype=wp.int32, device=self.device)
-        self._last_frame = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self._frame_host = np.zeros(self.world_count, dtype=np.int32)  # (W,) path frame
+        self._last_frame_host = np.zeros(self.world_count, dtype=np.int32)  # (W,) its last
+        self._frame = wp.zeros(self.world_count, dtype=wp.int32, device=self.device)
+        self._last_frame = wp.zeros(self.world_count, dtype=wp.int32, device=self.device)
         # On a GPU one frame of substeps is captured once as a CUDA graph and replayed (every
         # array it touches keeps its address); with an odd substep count the state swap would
         # not line up, so such a config steps without a graph.
@@ -211,7 +239,8 @@ class GarmentSim:
             state.particle_q.assign(self._scene_rest)
             state.particle_qd.zero_()
         self.model.particle_flags.assign(self._flags_rest)
-        self._grasp_slot.fill_(-1)
+        self._slot_host[:] = -1
+        self._upload_grasps()
         self._held[:] = False
         self.diverged[:] = False
         self._diverged_reason = [""] * self.world_count
@@ -244,7 +273,6 @@ class GarmentSim:
         S = self.config.scale
         q = self._state_0.particle_q.numpy().copy()
         flags = self.model.particle_flags.numpy().copy()
-        slot = self._grasp_slot.numpy().copy()
         for w, p in enumerate(positions):
             if p is None:
                 continue
@@ -256,7 +284,7 @@ class GarmentSim:
                     f"got shape {p.shape}"
                 )
             q[sl] = (p + self.world_offsets[w]) * S
-            flags[sl], slot[sl] = self._flags_rest[sl], -1
+            flags[sl], self._slot_host[sl] = self._flags_rest[sl], -1
             self._held[sl] = False
             self.diverged[w], self._diverged_reason[w] = False, ""
         for state in (self._state_0, self._state_1):
@@ -267,19 +295,31 @@ class GarmentSim:
             state.particle_q.assign(q.astype(np.float32))
             state.particle_qd.assign(qd)
         self.model.particle_flags.assign(flags)
-        self._grasp_slot.assign(slot)
+        self._upload_grasps()
 
     def velocities(self) -> list[np.ndarray]:
         """Particle velocities of each world: a list of (V_w, 3) float32 arrays, m/s."""
         qd = self._state_0.particle_qd.numpy() / self.config.scale
         return [qd[self._starts[w] : self._starts[w + 1]].copy() for w in range(self.world_count)]
 
-    def observe(self, n_points: int, *, seed: int = 0) -> list[Observation]:
-        """Top-down partial point cloud of each world, with traced vertex ids."""
+    def observe(
+        self, n_points: int, *, seed: int = 0, worlds: list[int] | None = None
+    ) -> list[Observation]:
+        """Top-down partial point cloud of each world (or of ``worlds`` only, in that order),
+        with traced vertex ids; ``seed`` as for :meth:`TopDownCamera.observe`."""
         if self._camera is None:
             self._camera = TopDownCamera(self.config.camera, device=self.device)
-        faces = [g.faces for g in self.garments]
-        return self._camera.observe(self.positions(), faces, n_points, seed=seed)
+        worlds = range(self.world_count) if worlds is None else [int(w) for w in worlds]
+        if any(not 0 <= w < self.world_count for w in worlds):
+            raise ValueError(f"worlds must lie in [0, {self.world_count}), got {list(worlds)}")
+        q = self.positions()
+        return self._camera.observe(
+            [q[w] for w in worlds],
+            [self.garments[w].faces for w in worlds],
+            n_points,
+            seed=seed,
+            worlds=worlds,
+        )
 
     # ------------------------------------------------------------------------ primitives
     def step(self, frames: int = 1) -> None:
@@ -318,11 +358,23 @@ class GarmentSim:
                 (their grippers stay open; their results say so) while the scene steps.
         """
         pick = self._points(pick, "pick")
-        place = self._lowered_onto_cloth(pick, self._points(place, "place", arms=pick.shape[1]))
+        place = self._points(place, "place", arms=pick.shape[1])
+        q = self.positions()
+        waypoints = self._pick_place_waypoints(range(self.world_count), pick, place, q, lift_height)
+        return self._grasp_move_release(pick, waypoints, speed=speed, settle=settle, active=active)
+
+    def _pick_place_waypoints(self, worlds, pick, place, q, lift_height) -> list[np.ndarray]:
+        """The corners of a pick-and-place path ((n, A, 3) each, m) of ``worlds`` from their
+        ``pick`` to ``place`` points ((n, A, 3), m): up, across, down onto the cloth there."""
+        place = np.stack(
+            [
+                self._lowered_onto_cloth(w, p, to, q[w])
+                for w, p, to in zip(worlds, pick, place, strict=True)
+            ]
+        )
         lift = self.config.gripper.lift_height if lift_height is None else lift_height
         top = np.maximum(pick[..., 2], place[..., 2])[..., None] + lift
-        waypoints = [pick, _with_z(pick, top), _with_z(place, top), place]
-        return self._grasp_move_release(pick, waypoints, speed=speed, settle=settle, active=active)
+        return [pick, _with_z(pick, top), _with_z(place, top), place]
 
     def fling(self, pick, *, settle: bool = True, active=None) -> list[ActionResult]:
         """Two-arm fling as a robot does it (FlingBot, Cloth Funnels), scaled to each garment:
@@ -386,7 +438,7 @@ class GarmentSim:
         forward = np.array([p["forward"] for p in plans])
         laid = np.array([p["laid"] for p in plans])
         frames += self._drive(spread, [spread, forward, laid], swing_speed, acting)
-        frames += self._release(slot, settle=settle)
+        frames += self._release(settle=settle)
         results = self._results(pick, laid, valid, reasons, frames, active=acting)
         for w in np.flatnonzero(acting):
             if results[w].valid:
@@ -442,16 +494,15 @@ class GarmentSim:
         ``seed``: one int (world ``w`` draws from ``[seed, w]``) or one int per world (world
         ``w`` draws from ``[seed[w]]`` alone, so its state does not depend on its index)."""
         q = self.positions()
-        pick = np.zeros((self.world_count, 1, 3))
-        for w in range(self.world_count):
-            rng = self._world_rng(seed, w)
-            top = np.flatnonzero(q[w][:, 2] >= np.percentile(q[w][:, 2], 50))
-            pick[w, 0] = q[w][rng.choice(top)]
+        pick = np.stack([_drop_pick(q[w], self._world_rng(seed, w)) for w in range(len(q))])
         up = _with_z(pick, np.full(pick.shape[:2] + (1,), height))
-        fall = math.ceil(2.0 * math.sqrt(2.0 * height / 9.81) * self.config.fps)  # with margin
         return self._grasp_move_release(
-            pick, [pick, up, up], speed=None, settle=settle, extra_settle_frames=fall
+            pick, [pick, up, up], speed=None, settle=settle, extra_settle_frames=self._fall(height)
         )
+
+    def _fall(self, height: float) -> int:
+        """Frames a garment dropped from ``height`` (m) takes to land, with margin."""
+        return math.ceil(2.0 * math.sqrt(2.0 * height / 9.81) * self.config.fps)
 
     def random_deform(self, k: int, *, seed=0, settle: bool = True) -> list[ActionResult]:
         """``k`` random one-arm pick-and-place moves per world, as in the paper's self-play:
@@ -460,21 +511,9 @@ class GarmentSim:
         results = [ActionResult(True) for _ in range(self.world_count)]
         for move in range(k):
             q = self.positions()
-            pick = np.zeros((self.world_count, 1, 3))
-            place = np.zeros((self.world_count, 1, 3))
-            for w, g in enumerate(self.garments):
-                rng = self._world_rng(seed, w, move)
-                names = sorted(g.keypoints)
-                pick[w, 0] = q[w][g.keypoints[names[rng.integers(len(names))]]]
-                far = np.flatnonzero(np.linalg.norm(q[w][:, :2] - pick[w, 0, :2], axis=1) > 0.3)
-                if len(far) and rng.random() < 0.5:
-                    place[w, 0, :2] = q[w][rng.choice(far), :2]
-                else:
-                    angle, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.1, 0.5)
-                    place[w, 0, :2] = pick[w, 0, :2] + dist * np.array(
-                        [np.cos(angle), np.sin(angle)]
-                    )
-                place[w, 0, 2] = self.config.cloth.particle_radius
+            pick, place = np.zeros((2, self.world_count, 1, 3))
+            for w in range(self.world_count):
+                pick[w], place[w] = self._random_pick_place(w, q[w], self._world_rng(seed, w, move))
             for w, r in enumerate(self.pick_place(pick, place, settle=settle)):
                 frames = results[w].frames + r.frames
                 if not results[w].valid:
@@ -484,6 +523,134 @@ class GarmentSim:
                 else:  # the last move's points
                     results[w] = dataclasses.replace(r, frames=frames)
         return results
+
+    def _random_pick_place(self, w: int, q: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:
+        """World ``w``'s random self-play move from its positions ``q`` ((V, 3), m): the pick
+        ((1, 3), m) on a random keypoint, the place ((1, 3), m) on the table; see
+        :meth:`random_deform`."""
+        g = self.garments[w]
+        names = sorted(g.keypoints)
+        pick = q[g.keypoints[names[rng.integers(len(names))]]].astype(np.float64)
+        place = np.zeros(3)
+        far = np.flatnonzero(np.linalg.norm(q[:, :2] - pick[:2], axis=1) > 0.3)
+        if len(far) and rng.random() < 0.5:
+            place[:2] = q[rng.choice(far), :2]
+        else:
+            angle, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.1, 0.5)
+            place[:2] = pick[:2] + dist * np.array([np.cos(angle), np.sin(angle)])
+        place[2] = self.config.cloth.particle_radius
+        return pick[None], place[None]
+
+    # -------------------------------------------------- moves that run per world (play)
+    def pick_place_move(
+        self, w: int, pick, place, *, lift_height: float | None = None, speed: float | None = None
+    ) -> Move:
+        """World ``w``'s :meth:`pick_place` from ``pick`` to ``place`` ((A, 3), m), as a
+        :class:`Move` for :meth:`play`; planned on the world's positions now."""
+        pick = self._points(pick, "pick", per_world=False)
+        place = self._points(place, "place", arms=len(pick), per_world=False)
+        q = self.positions()
+        waypoints = self._pick_place_waypoints([w], pick[None], place[None], q, lift_height)
+        speed = self.config.gripper.speed if speed is None else speed
+        path = _sample_path(waypoints, speed, self.config.frame_dt)[:, 0]
+        return Move("pick_place", pick, path, self.config.settle_frames)
+
+    def random_pick_place_move(self, w: int, *, rng: np.random.Generator) -> Move:
+        """World ``w``'s random self-play pick-and-place (as one of :meth:`random_deform`'s),
+        drawn from ``rng``, as a :class:`Move` for :meth:`play`."""
+        pick, place = self._random_pick_place(w, self.positions()[w], rng)
+        return self.pick_place_move(w, pick, place)
+
+    def drop_move(self, w: int, *, height: float, rng: np.random.Generator) -> Move:
+        """World ``w``'s :meth:`drop` from ``height`` (m), its grasp drawn from ``rng``, as a
+        :class:`Move` for :meth:`play`."""
+        pick = _drop_pick(self.positions()[w], rng)[None]  # (1, 1, 3)
+        up = _with_z(pick, np.full((1, 1, 1), height))
+        path = _sample_path([pick, up, up], self.config.gripper.speed, self.config.frame_dt)
+        return Move("drop", pick[0], path[:, 0], self.config.settle_frames + self._fall(height))
+
+    def play(self, next_move, on_settled, *, lockstep: bool = False) -> int:
+        """Runs a sequence of moves in every world, each world at its own pace: as soon as a
+        world's move has settled (its particles slower than ``settle_speed``, or its
+        ``settle_frames`` spent) it starts its next one while the others still move. Self-play
+        uses it, so that no world waits for the slowest.
+
+        Args:
+            next_move: ``next_move(w)`` gives world ``w``'s next :class:`Move`, or ``None``
+                when the world is done; asked at the start and after each of its moves.
+            on_settled: ``on_settled(w, result)`` is called once a move of world ``w`` has
+                settled (or was refused, or the world diverged), before ``next_move(w)`` is
+                asked again: the moment to observe the world. ``result`` is an
+                :class:`ActionResult` with ``frames`` (motion plus settling) and
+                ``measured["settle_frames"]``.
+            lockstep: start new moves only when every world's move has settled (as the
+                primitives of all worlds at once do), for comparison.
+
+        Returns:
+            The frames simulated.
+        """
+        free, driving, settling, done = range(4)
+        phase = np.full(self.world_count, free)
+        moves: list[Move | None] = [None] * self.world_count
+        motion_frames = np.zeros(self.world_count, dtype=np.int64)
+        settle_frames = np.zeros(self.world_count, dtype=np.int64)
+        frames = 0
+        while True:
+            finished: list[tuple[int, ActionResult]] = []
+            if not lockstep or not np.any((phase == driving) | (phase == settling)):
+                starting = []
+                for w in np.flatnonzero(phase == free):
+                    move = next_move(int(w))
+                    if move is None:
+                        phase[w] = done
+                        continue
+                    refusal = self._pick_refusal(w, move.pick, self.positions()[w])
+                    if refusal:
+                        finished.append((w, ActionResult(False, refusal)))
+                        continue
+                    moves[w], motion_frames[w], settle_frames[w] = move, 0, 0
+                    starting.append(w)
+                if starting:
+                    q = self.positions()
+                    self._attach(starting, [moves[w].pick for w in starting], q)
+                    self._load_paths(starting, [moves[w].path for w in starting])
+                    phase[starting] = driving
+            for w, result in finished:
+                on_settled(int(w), result)
+            if np.all(phase == done):
+                return frames
+            self._step_frame(driving=True)
+            frames += 1
+            released, finished = [], []
+            for w in np.flatnonzero((phase == driving) | (phase == settling)):
+                move = moves[w]
+                if phase[w] == driving:
+                    motion_frames[w] += 1
+                else:
+                    settle_frames[w] += 1
+                total = int(motion_frames[w] + settle_frames[w])
+                if self.diverged[w]:
+                    finished.append((w, ActionResult(False, self._diverged_reason[w], total)))
+                elif phase[w] == driving and motion_frames[w] >= len(move.path) - 1:
+                    released.append(w)
+                elif phase[w] == settling and (
+                    self._speeds[w] < self.config.settle_speed
+                    or settle_frames[w] >= move.settle_frames
+                ):
+                    result = ActionResult(
+                        True,
+                        frames=total,
+                        pick=move.pick.astype(np.float32),
+                        place=move.path[-1].astype(np.float32),
+                    )
+                    result.measured["settle_frames"] = float(settle_frames[w])
+                    finished.append((w, result))
+            if released:
+                self._release_worlds(released)
+                phase[released] = settling
+            for w, result in finished:
+                phase[w] = free
+                on_settled(int(w), result)
 
     def hang(
         self,
@@ -538,40 +705,41 @@ class GarmentSim:
             -1, xform=rod, radius=rack.rod_radius * S, half_height=rack.rod_length / 2 * S
         )
 
-    def _lowered_onto_cloth(self, pick: np.ndarray, place: np.ndarray) -> np.ndarray:
-        """``place`` with its height raised where cloth lies under it: a gripper lowers the
-        cloth it carries onto what is there, never through it. The carried cloth reaches
-        ``grasp_depth`` below the gripper; it stops a particle diameter above the cloth top."""
+    def _lowered_onto_cloth(
+        self, w: int, pick: np.ndarray, place: np.ndarray, q: np.ndarray
+    ) -> np.ndarray:
+        """World ``w``'s ``place`` ((A, 3), m) with its height raised where cloth lies under
+        it (``q``: the world's (V, 3) positions, m): a gripper lowers the cloth it carries
+        onto what is there, never through it. The carried cloth reaches ``grasp_depth`` below
+        the gripper; it stops a particle diameter above the cloth top."""
         g, r = self.config.gripper, self.config.cloth.particle_radius
-        q = self.positions()
-        out = place.copy()
-        for w in range(self.world_count):
-            carried = np.zeros(len(q[w]), dtype=bool)
-            for a in range(pick.shape[1]):
-                carried |= (
-                    np.linalg.norm(q[w][:, :2] - pick[w, a, :2], axis=1) <= 2 * g.grasp_radius
-                )
-            for a in range(place.shape[1]):
-                below = ~carried & (
-                    np.linalg.norm(q[w][:, :2] - place[w, a, :2], axis=1) <= g.grasp_radius
-                )
-                if below.any():
-                    floor = q[w][below, 2].max() + g.grasp_depth + 2 * r
-                    out[w, a, 2] = max(place[w, a, 2], floor)
+        out = np.array(place, dtype=np.float64, copy=True)
+        carried = np.zeros(len(q), dtype=bool)
+        for a in range(pick.shape[0]):
+            carried |= np.linalg.norm(q[:, :2] - pick[a, :2], axis=1) <= 2 * g.grasp_radius
+        for a in range(place.shape[0]):
+            below = ~carried & (np.linalg.norm(q[:, :2] - place[a, :2], axis=1) <= g.grasp_radius)
+            if below.any():
+                out[a, 2] = max(place[a, 2], q[below, 2].max() + g.grasp_depth + 2 * r)
         return out
 
-    def _points(self, value, name: str, *, arms: int | None = None) -> np.ndarray:
+    def _points(
+        self, value, name: str, *, arms: int | None = None, per_world: bool = True
+    ) -> np.ndarray:
+        """``value`` as float64 grasp points: (W, A, 3) for every world, or (A, 3) for one
+        world when not ``per_world``; A = 1 or 2 (or ``arms``), finite."""
         arr = np.asarray(value, dtype=np.float64)
-        want = (
-            f"(W={self.world_count}, A, 3)" if arms is None else f"({self.world_count}, {arms}, 3)"
-        )
+        lead = (self.world_count,) if per_world else ()
+        A = arr.shape[len(lead)] if arr.ndim == len(lead) + 2 else 0
         if (
-            arr.ndim != 3
-            or arr.shape[0] != self.world_count
-            or arr.shape[2] != 3
-            or not (1 <= arr.shape[1] <= _MAX_ARMS)
-            or (arms is not None and arr.shape[1] != arms)
+            arr.shape[: len(lead)] != lead
+            or arr.shape != (*lead, A, 3)
+            or not (1 <= A <= _MAX_ARMS)
+            or (arms is not None and A != arms)
         ):
+            want = f"({arms or 'A'}, 3)"
+            if per_world:
+                want = f"(W={self.world_count}, {want[1:]}"
             raise ValueError(f"{name} must have shape {want} with A = 1 or 2, got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} holds NaN or infinite values")
@@ -602,25 +770,24 @@ class GarmentSim:
         return mask
 
     def _pick_validity(self, pick: np.ndarray, q: list[np.ndarray]):
-        """(W,) bool: each world's pick points lie on its cloth (within ``pick_tolerance`` of
-        its surface, the nearest triangle, so any observed point does), with the reasons."""
-        valid = np.ones(self.world_count, dtype=bool)
-        reasons = [""] * self.world_count
+        """(W,) bool: each world's pick points lie on its cloth, with the reasons."""
+        reasons = [self._pick_refusal(w, pick[w], q[w]) for w in range(self.world_count)]
+        return np.array([not r for r in reasons], dtype=bool), reasons
+
+    def _pick_refusal(self, w: int, pick: np.ndarray, q: np.ndarray) -> str:
+        """Why world ``w`` cannot grasp at ``pick`` ((A, 3), m), or ``""``: every point must lie
+        within ``pick_tolerance`` of its cloth's surface (the nearest triangle, so any observed
+        point does), and the world must not have diverged."""
+        if self.diverged[w]:
+            return self._diverged_reason[w]
         tol = self.config.gripper.pick_tolerance
-        for w in range(self.world_count):
-            if self.diverged[w]:
-                valid[w], reasons[w] = False, self._diverged_reason[w]
-                continue
-            for a in range(pick.shape[1]):
-                _, d, _ = _closest_on_mesh(q[w], self.garments[w].faces, pick[w, a])
-                if d > tol:
-                    valid[w] = False
-                    reasons[w] = (
-                        f"arm {a} pick point is {d:.3f} m from the cloth's surface "
-                        f"(bound {tol:.3f} m)"
-                    )
-                    break
-        return valid, reasons
+        for a in range(pick.shape[0]):
+            _, d, _ = _closest_on_mesh(q, self.garments[w].faces, pick[a])
+            if d > tol:
+                return (
+                    f"arm {a} pick point is {d:.3f} m from the cloth's surface (bound {tol:.3f} m)"
+                )
+        return ""
 
     def _grasp_move_release(
         self, pick, waypoints, *, speed, settle, extra_settle_frames: int = 0, active=None
@@ -630,61 +797,81 @@ class GarmentSim:
         q = self.positions()
         valid, reasons = self._pick_validity(pick, q)
         acting = self._active(active) & valid
-        slot = self._grasp(pick, q, acting)
+        self._grasp(pick, q, acting)
         speed = self.config.gripper.speed if speed is None else speed
         frames = self._drive(pick, waypoints, speed, acting)
-        frames += self._release(slot, settle=settle, extra_settle_frames=extra_settle_frames)
+        frames += self._release(settle=settle, extra_settle_frames=extra_settle_frames)
         return self._results(pick, waypoints[-1], valid, reasons, frames, active=acting)
 
     def _grasp(self, pick: np.ndarray, q: list[np.ndarray], acting: np.ndarray) -> np.ndarray:
-        """Attaches each acting world's grasped particles to its arms' grippers (their offsets
-        from the pick points kept); returns the (P,) gripper slot of every particle (-1: free)."""
+        """Attaches each acting world's grasped particles to its arms' grippers; returns the
+        (P,) gripper slot of every particle (-1: free)."""
+        worlds = np.flatnonzero(acting)
+        self._attach(worlds, [pick[w] for w in worlds], q)
+        return self._slot_host.copy()
+
+    def _attach(self, worlds, picks: list[np.ndarray], q: list[np.ndarray]) -> None:
+        """Attaches the particles under each of ``worlds``' pick points ((A, 3) each, m) to
+        that world's grippers, their offsets from the pick points kept."""
         S = self.config.scale
-        slot = np.full(self.model.particle_count, -1, dtype=np.int32)
-        offset = np.zeros((self.model.particle_count, 3), dtype=np.float32)
-        for w in np.flatnonzero(acting):
-            for a in range(pick.shape[1]):
-                ids = self._grasped(w, q[w], pick[w, a])
-                slot[self._starts[w] + ids] = w * _MAX_ARMS + a
-                offset[self._starts[w] + ids] = (q[w][ids] - pick[w, a]) * S
-        self._grasp_slot.assign(slot)
-        self._grasp_offset.assign(offset)
-        self._held |= slot >= 0
         flags = self.model.particle_flags.numpy().copy()
-        flags[slot >= 0] &= ~_ACTIVE
+        for w, pick in zip(worlds, picks, strict=True):
+            for a in range(pick.shape[0]):
+                ids = self._starts[w] + self._grasped(w, q[w], pick[a])
+                self._slot_host[ids] = w * _MAX_ARMS + a
+                self._offset_host[ids] = (q[w][ids - self._starts[w]] - pick[a]) * S
+                self._held[ids] = True
+                flags[ids] &= ~_ACTIVE
         self.model.particle_flags.assign(flags)
-        return slot
+        self._upload_grasps()
+
+    def _release_worlds(self, worlds) -> None:
+        """Opens the grippers of ``worlds``: their held particles move freely again."""
+        flags = self.model.particle_flags.numpy().copy()
+        for w in worlds:
+            sl = slice(int(self._starts[w]), int(self._starts[w + 1]))
+            held = self._slot_host[sl] >= 0
+            flags[sl][held] |= _ACTIVE
+            self._slot_host[sl] = -1
+        self.model.particle_flags.assign(flags)
+        self._upload_grasps()
+
+    def _upload_grasps(self) -> None:
+        self._grasp_slot.assign(self._slot_host)
+        self._grasp_offset.assign(self._offset_host)
+
+    def _load_paths(self, worlds, paths: list[np.ndarray]) -> None:
+        """Gives each of ``worlds`` its gripper path ((F + 1, A, 3) positions at frame
+        boundaries, m, the world's frame) from its first frame on."""
+        S = self.config.scale
+        for w, path in zip(worlds, paths, strict=True):
+            frames = len(path) - 1
+            if frames > _MAX_PATH_FRAMES:
+                raise ValueError(
+                    f"the gripper path takes {frames} frames, more than {_MAX_PATH_FRAMES}"
+                )
+            arms = slice(w * _MAX_ARMS, w * _MAX_ARMS + path.shape[1])
+            self._path_host[: frames + 1, arms] = (path + self.world_offsets[w]) * S
+            self._frame_host[w], self._last_frame_host[w] = 0, frames - 1
+        self._path.assign(self._path_host.reshape(_MAX_PATH_FRAMES + 1, -1))
+        self._frame.assign(self._frame_host)
+        self._last_frame.assign(self._last_frame_host)
 
     def _drive(self, at: np.ndarray, waypoints, speed, acting: np.ndarray) -> int:
         """Moves the grippers along straight segments between ``waypoints`` ((W, A, 3), m) at
-        ``speed`` (m/s, one or one per segment); the grippers of worlds not ``acting`` stay at
-        ``at``. Returns the frames simulated."""
-        cfg, S = self.config, self.config.scale
+        ``speed`` (m/s, one or one per segment), every world in lockstep; the grippers of
+        worlds not ``acting`` stay at ``at``. Returns the frames simulated."""
         waypoints = [np.where(acting[:, None, None], p, at) for p in waypoints]
-        path = _sample_path(waypoints, speed, cfg.frame_dt)  # (F + 1, W, A, 3)
+        path = _sample_path(waypoints, speed, self.config.frame_dt)  # (F + 1, W, A, 3)
+        self._load_paths(range(self.world_count), [path[:, w] for w in range(self.world_count)])
         frames = len(path) - 1
-        if frames > _MAX_PATH_FRAMES:
-            raise ValueError(
-                f"the gripper path takes {frames} frames, more than {_MAX_PATH_FRAMES}"
-            )
-        # gripper paths in the shared scene, internal units: (F + 1, W * MAX_ARMS, 3)
-        scene_path = np.zeros(
-            (_MAX_PATH_FRAMES + 1, self.world_count, _MAX_ARMS, 3), dtype=np.float32
-        )
-        scene_path[: frames + 1, :, : at.shape[1]] = (path + self.world_offsets[None, :, None]) * S
-        self._path.assign(scene_path.reshape(_MAX_PATH_FRAMES + 1, -1))
-        self._last_frame.fill_(frames - 1)
-        self._frame.zero_()
         for _ in range(frames):
             self._step_frame(driving=True)
         return frames
 
-    def _release(self, slot: np.ndarray, *, settle: bool, extra_settle_frames: int = 0) -> int:
+    def _release(self, *, settle: bool, extra_settle_frames: int = 0) -> int:
         """Opens every gripper; settles if asked. Returns the frames simulated."""
-        flags = self.model.particle_flags.numpy().copy()
-        flags[slot >= 0] |= _ACTIVE
-        self.model.particle_flags.assign(flags)
-        self._grasp_slot.fill_(-1)
+        self._release_worlds(range(self.world_count))
         if not settle:
             return 0
         return self.settle(max_frames=self.config.settle_frames + extra_settle_frames)
@@ -775,6 +962,7 @@ class GarmentSim:
                         self._grasp_offset,
                         self._path,
                         self._frame,
+                        _MAX_ARMS,
                         (k + 1) / cfg.substeps,
                         cfg.frame_dt,
                         self._state_1.particle_q,
@@ -786,7 +974,7 @@ class GarmentSim:
         if driving:
             wp.launch(
                 _kernels.advance_frame,
-                dim=1,
+                dim=self.world_count,
                 inputs=[self._frame, self._last_frame],
                 device=self.device,
             )
@@ -821,11 +1009,16 @@ class GarmentSim:
         flags = self.model.particle_flags.numpy().copy()
         flags[sl] &= ~_ACTIVE
         self.model.particle_flags.assign(flags)
-        slot = self._grasp_slot.numpy().copy()
-        slot[sl] = -1
-        self._grasp_slot.assign(slot)
+        self._slot_host[sl] = -1
+        self._upload_grasps()
         self.diverged[w] = True
         self._diverged_reason[w] = reason
+
+
+def _drop_pick(q: np.ndarray, rng) -> np.ndarray:
+    """A drop's grasp ((1, 3), m): a random particle of the upper half of ``q`` ((V, 3), m)."""
+    top = np.flatnonzero(q[:, 2] >= np.percentile(q[:, 2], 50))
+    return q[rng.choice(top)][None].astype(np.float64)
 
 
 def _with_z(points: np.ndarray, z: np.ndarray) -> np.ndarray:

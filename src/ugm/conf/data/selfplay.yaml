@@ -15,6 +15,7 @@ selfplay:
   drop_height: [0.3, 0.6]  # m
   worlds: 64            # garments simulated at once (one Newton world each)
   workers: 1            # processes; on the CPU one per core (Warp runs one thread each)
+  recycle: true         # a world starts its next move once its own settled (false: lockstep)
   seed: 0
   part: 0               # with parts > 1: this run makes garments part, part + parts, ... only
   parts: 1              #   (ugm-generate -m data.selfplay.part=0,1,2,3 data.selfplay.parts=4)
