@@ -65,6 +65,10 @@ bench-garments: setup  ## ms per procedural garment, per category and resolution
 bench-sim: setup  ## simulator speed and per-kernel time on this machine's device (GPU if there is one), ARGS='--worlds 1 64 --out f.json'
 	$(BIN)/python -m ugm.sim.bench $(ARGS)
 
+.PHONY: audit-sim
+audit-sim: setup  ## physics kept honest: layer order, pinned flings, divergence after crumples, flings and drops, ARGS='--worlds 100'
+	$(BIN)/python -m ugm.sim.audit $(ARGS)
+
 .PHONY: bench-selfplay
 bench-selfplay: setup  ## self-play samples/s, recycling worlds against lockstep, ARGS='--worlds 64 --states 3'
 	$(BIN)/python -m ugm.data.bench $(ARGS)

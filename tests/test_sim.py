@@ -551,3 +551,29 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
     assert (ts[0].numpy() < 1).sum() > 10
     np.testing.assert_array_equal(ts[1].numpy(), ts[0].numpy())
     sim.reset()
+
+
+def test_audit_counts_what_a_speed_up_must_not_give_away(tmp_path, capsys):
+    """``python -m ugm.sim.audit`` from the flat state (no crumple): a fling of a flat top
+    keeps its layers in order, lands and does not diverge; the rows and the summary agree."""
+    import json
+
+    from ugm.sim import audit
+
+    out, png = tmp_path / "audit.json", tmp_path / "audit.png"
+    audit.main(
+        ["--device", "cpu", "--profile", "cpu", "--resolution", "tiny", "--worlds", "1",
+         "--moves", "0", "--fall-seconds", "0.3", "--set", "camera.resolution=96",
+         "--out", str(out), "--png", str(png)]
+    )  # fmt: skip
+    [row] = json.loads(out.read_text())
+    assert row["fling_valid"] and not row["diverged"], row
+    assert row["crossed_after_crumple"] == row["crossed_after_fling"] == 0, row
+    assert row["crossed_after_drop"] == 0 and not row["pinned"], row
+    assert png.stat().st_size > 0
+    table = capsys.readouterr().out
+    assert "| flung garment pinned in mid-air | 0 | 1 |" in table
+    checks = dict(
+        (name, (failed, n)) for name, failed, n in audit.summary([row, {**row, "pinned": True}])
+    )
+    assert checks["flung garment pinned in mid-air"] == (1, 2)

@@ -19,6 +19,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ugm._atomic import plain_json
+from ugm._stats import wilson_interval
 from ugm.tasks import configured
 from ugm.tasks._io import write_json
 from ugm.tasks.initial import InitialOptions, garment_key, make_initial_states
@@ -32,16 +33,6 @@ log = logging.getLogger("ugm.evaluate")
 EPISODES_FILE = "episodes.jsonl"
 SUMMARY_FILE = "summary.json"
 SETTINGS_FILE = "evaluation.json"
-
-
-def wilson_interval(successes: int, n: int, *, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a success rate (95% for z = 1.96); (0, 1) for n = 0."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def read_episodes(path: Path) -> dict[int, dict]:
