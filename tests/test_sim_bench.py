@@ -24,3 +24,22 @@ def test_bench_prints_the_kernel_table_and_writes_rows(tmp_path, capsys):
     bench.main([*args, "--state", str(state), "--out", str(out), "--set", "iterations=2"])
     (row,) = json.loads(out.read_text())
     assert row["iterations"] == 2 and row["start"].endswith("start_1.npz")
+
+
+def test_selfplay_bench_compares_recycling_with_lockstep(tmp_path, capsys):
+    """``python -m ugm.data.bench`` (``make bench-selfplay``): both schedules on the same two
+    tops, every move counted as a sample."""
+    from ugm.data import bench as selfplay_bench
+
+    out = tmp_path / "selfplay.json"
+    selfplay_bench.main(
+        ["--device", "cpu", "--worlds", "2", "--states", "1", "--points", "200",
+         "--set", "settle_frames=2", "camera.resolution=96", "--out", str(out)]
+    )  # fmt: skip
+    recycled, lockstep = json.loads(out.read_text())
+    assert (recycled["recycle"], lockstep["recycle"]) == (True, False)
+    for row in (recycled, lockstep):
+        assert row["moves"] == 2 and row["frames"] > 0 and row["samples_per_s"] > 0
+        assert row["world_frames_per_move"] == row["frames"]  # 2 worlds x frames / 2 moves
+    printed = capsys.readouterr().out
+    assert "| recycle |" in printed and "| lockstep |" in printed

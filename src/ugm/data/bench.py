@@ -23,6 +23,7 @@ from ugm import conf
 from ugm._atomic import write_atomic
 from ugm.data.garment_set import make_garment_set
 from ugm.data.selfplay import SelfPlayConfig, _simulate_batch
+from ugm.sim.bench import add_sim_arguments, sim_arguments
 
 __all__ = ["bench", "main"]
 
@@ -73,25 +74,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m ugm.data.bench", description=__doc__.split("\n\n")[0]
     )
-    parser.add_argument(
-        "--device", default=None, help="Warp device (default: the first GPU, else cpu)"
-    )
-    parser.add_argument("--profile", default=None, help="sim config group (default: cpu on cpu)")
-    parser.add_argument("--resolution", default=None, help="tops' resolution (tiny on cpu)")
+    add_sim_arguments(parser)
     parser.add_argument("--worlds", type=int, default=None, help="tops at once (64 gpu, 2 cpu)")
     parser.add_argument("--states", type=int, default=3, help="moves per top")
     parser.add_argument("--points", type=int, default=10_000, help="observed points per sample")
-    parser.add_argument(
-        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="sim overrides, e.g. iterations=5"
-    )
     parser.add_argument("--out", default=None, help="also write the rows to this JSON file")
     args = parser.parse_args(argv)
-    if args.device is None:
-        import warp as wp  # only to find the device
-
-        args.device = "cuda:0" if wp.is_cuda_available() else "cpu"
-    cuda = args.device.startswith("cuda")
-    worlds = args.worlds or (64 if cuda else 2)
+    args.device, profile, resolution = sim_arguments(args)
+    worlds = args.worlds or (64 if args.device.startswith("cuda") else 2)
     if worlds < 1 or args.states < 1 or args.points < 1:
         parser.error("--worlds, --states and --points must be >= 1")
     rows = []
@@ -101,8 +91,8 @@ def main(argv: list[str] | None = None) -> None:
                 worlds=worlds,
                 states=args.states,
                 points=args.points,
-                profile=args.profile or ("default" if cuda else "cpu"),
-                resolution=args.resolution or ("default" if cuda else "tiny"),
+                profile=profile,
+                resolution=resolution,
                 device=args.device,
                 recycle=recycle,
                 overrides=args.set,

@@ -33,7 +33,7 @@ from ugm._atomic import write_atomic
 from ugm._stats import wilson_interval
 from ugm.garments import make_garment
 from ugm.sim import metrics
-from ugm.sim.bench import sim_config
+from ugm.sim.bench import add_sim_arguments, sim_arguments, sim_config
 from ugm.sim.config import SimConfig
 from ugm.sim.sim import GarmentSim
 
@@ -172,35 +172,22 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m ugm.sim.audit", description=__doc__.split("\n\n")[0]
     )
-    parser.add_argument(
-        "--device", default=None, help="Warp device (default: the first GPU, else cpu)"
-    )
-    parser.add_argument("--profile", default=None, help="sim config group (default: cpu on cpu)")
-    parser.add_argument("--resolution", default=None, help="tops' resolution (tiny on cpu)")
+    add_sim_arguments(parser)
     parser.add_argument("--worlds", type=int, default=None, help="tops at once (100 gpu, 4 cpu)")
     parser.add_argument("--rounds", type=int, default=1, help="crumple-fling-drop rounds")
     parser.add_argument("--moves", type=int, default=2, help="pick-and-place moves a crumple")
     parser.add_argument("--fall-seconds", type=float, default=2.0, help="s after a release")
     parser.add_argument("--pinned-height", type=float, default=0.15, help="m, mean height")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="sim overrides, e.g. substeps=20"
-    )
     parser.add_argument("--out", default=None, help="write the rows to this JSON file")
     parser.add_argument("--png", default=None, help="write the heights' histogram here")
     args = parser.parse_args(argv)
-    if args.device is None:
-        import warp as wp
-
-        args.device = "cuda:0" if wp.is_cuda_available() else "cpu"
-    cuda = args.device.startswith("cuda")
-    worlds = args.worlds or (100 if cuda else 4)
+    args.device, profile, resolution = sim_arguments(args)
+    worlds = args.worlds or (100 if args.device.startswith("cuda") else 4)
     if worlds < 1 or args.rounds < 1 or args.moves < 0:
         parser.error("--worlds and --rounds must be >= 1, --moves >= 0")
     if not (args.fall_seconds > 0 and args.pinned_height > 0):
         parser.error("--fall-seconds and --pinned-height must be > 0")
-    profile = args.profile or ("default" if cuda else "cpu")
-    resolution = args.resolution or ("default" if cuda else "tiny")
     config = sim_config(profile, args.set, device=args.device)
     print(
         f"sim={profile} {' '.join(args.set)} on {args.device}: {worlds} {resolution} tops",

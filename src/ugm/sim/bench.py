@@ -39,7 +39,7 @@ from ugm.sim import metrics
 from ugm.sim.config import SimConfig
 from ugm.sim.sim import GarmentSim
 
-__all__ = ["bench", "main", "sim_config"]
+__all__ = ["add_sim_arguments", "bench", "main", "sim_arguments", "sim_config"]
 
 DROP_HEIGHT = 0.5  # m
 _PHASES = {  # SolverVBD method -> phase name (CPU wall time)
@@ -156,6 +156,27 @@ def _kernel_rows(table: dict[str, list], frame_ms: float) -> list[dict]:
         for name, (n, ms) in table.items()
     ]
     return sorted(rows, key=lambda r: (not r["name"].startswith("phase:"), -r["ms"]))
+
+
+def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--device``, ``--profile``, ``--resolution`` and ``--set``, as ugm's simulator
+    benchmarks take them (resolve them with :func:`sim_arguments`)."""
+    parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if any)")
+    parser.add_argument("--profile", default=None, help="sim config group (default: cpu on cpu)")
+    parser.add_argument("--resolution", default=None, help="tops' resolution (tiny on cpu)")
+    parser.add_argument(
+        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="sim overrides, e.g. iterations=5"
+    )
+
+
+def sim_arguments(args: argparse.Namespace) -> tuple[str, str, str]:
+    """(device, profile, resolution) of :func:`add_sim_arguments`' parsed options: the first
+    GPU with the ``default`` profile and resolution if there is one, else ``cpu`` with the
+    ``cpu`` profile and tiny garments, for whatever is not given."""
+    device = args.device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+    cuda = device.startswith("cuda")
+    profile = args.profile or ("default" if cuda else "cpu")
+    return device, profile, args.resolution or ("default" if cuda else "tiny")
 
 
 def bench(
@@ -308,10 +329,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m ugm.sim.bench", description=__doc__.split("\n\n")[0]
     )
-    parser.add_argument("--device", default="cuda:0" if wp.is_cuda_available() else "cpu")
-    parser.add_argument("--profile", default=None, help="sim config group (default: cpu on cpu)")
+    add_sim_arguments(parser)
     parser.add_argument("--worlds", type=int, nargs="+", default=None, help="(1 64 gpu, 1 cpu)")
-    parser.add_argument("--resolution", default=None, help="tops' resolution (tiny on cpu)")
     parser.add_argument("--frames", type=int, default=None, help="timed frames (3 cpu, 10 gpu)")
     parser.add_argument(
         "--sample-worlds",
@@ -322,9 +341,6 @@ def main(argv: list[str] | None = None) -> None:
         "none on the CPU)",
     )
     parser.add_argument(
-        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="sim overrides, e.g. iterations=5"
-    )
-    parser.add_argument(
         "--state", default=None, help="start from this --save-state .npz ({worlds}: the count)"
     )
     parser.add_argument(
@@ -333,9 +349,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--drop-height", type=float, default=DROP_HEIGHT, help="m")
     parser.add_argument("--out", default=None, help="also write the rows to this JSON file")
     args = parser.parse_args(argv)
+    args.device, profile, resolution = sim_arguments(args)
     cuda = args.device.startswith("cuda")
-    profile = args.profile or ("default" if cuda else "cpu")
-    resolution = args.resolution or ("default" if cuda else "tiny")
     frames = args.frames or (10 if cuda else 3)
     args.worlds = args.worlds or ([1, 64] if cuda else [1])
     if args.sample_worlds is None:
