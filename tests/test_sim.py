@@ -570,6 +570,7 @@ def test_audit_counts_what_a_speed_up_must_not_give_away(tmp_path, capsys):
     assert row["fling_valid"] and not row["diverged"], row
     assert row["crossed_after_crumple"] == row["crossed_after_fling"] == 0, row
     assert row["crossed_after_drop"] == 0 and not row["pinned"], row
+    assert row["moving_after_drop"] == (row["mean_speed_after_drop"] > 0.02), row
     assert png.stat().st_size > 0
     table = capsys.readouterr().out
     assert "| flung garment pinned in mid-air | 0 | 1 |" in table

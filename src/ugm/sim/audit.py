@@ -11,6 +11,9 @@ random height. Per world and round it checks what a speed-up must not give away:
 - not pinned: a flung garment's mean height ``--fall-seconds`` after the release is at most
   ``--pinned-height`` (a crumpled tiny top at rest sits at 0.03-0.11 m), so nothing but the
   table holds it up;
+- at rest: after the crumple's and the drop's settling (``settle_frames``), the mean particle
+  speed is at most ``--rest-speed`` (0.02 m/s), so that what self-play observes is a resting
+  garment;
 - not diverged (``GarmentSim.diverged``: a NaN or a particle faster than ``explode_speed``).
 
 It prints the counts with 95% Wilson intervals, writes one JSON row per world and round
@@ -52,6 +55,7 @@ def audit(
     moves: int = 2,
     fall_seconds: float = 2.0,
     pinned_height: float = 0.15,
+    rest_speed: float = 0.02,
     seed: int = 0,
     progress=print,
 ) -> list[dict]:
@@ -65,6 +69,7 @@ def audit(
         moves: random pick-and-place moves of each crumple.
         fall_seconds: free frames after a fling's release before the pinned check, s.
         pinned_height: mean height above which a flung garment counts as pinned, m.
+        rest_speed: mean particle speed above which a settled garment counts as moving, m/s.
         progress: called with a line after every round.
     """
     garments = [make_garment("tops", seed=seed + w, resolution=resolution) for w in range(worlds)]
@@ -78,6 +83,7 @@ def audit(
         sim.reset()
         sim.random_deform(moves, seed=[int(s) for s in rng.integers(2**31, size=worlds)])
         crumpled = _layers(sim, garments, pairs)
+        crumpled_speed = _mean_speeds(sim)
         q = sim.positions()
         names = [FLING_PAIRS[i] for i in rng.integers(len(FLING_PAIRS), size=worlds)]
         pick = np.stack(
@@ -94,6 +100,7 @@ def audit(
         height = float(rng.uniform(*DROP_HEIGHT))
         sim.drop(height=height, seed=[int(s) for s in rng.integers(2**31, size=worlds)])
         after_drop = _layers(sim, garments, pairs)
+        dropped_speed = _mean_speeds(sim)
         for w in range(worlds):
             rows.append(
                 {
@@ -106,6 +113,10 @@ def audit(
                     "mean_height_after_fall": heights[w],
                     "pinned": flung[w].valid and heights[w] > pinned_height,
                     "drop_height": height,
+                    "mean_speed_after_crumple": crumpled_speed[w],
+                    "mean_speed_after_drop": dropped_speed[w],
+                    "moving_after_crumple": crumpled_speed[w] > rest_speed,
+                    "moving_after_drop": dropped_speed[w] > rest_speed,
                     "crossed_after_crumple": crumpled[w][0],
                     "checked_after_crumple": crumpled[w][1],
                     "crossed_after_fling": after_fling[w][0],
@@ -137,6 +148,11 @@ def _layers(sim: GarmentSim, garments, pairs) -> list[tuple[int, int]]:
     return out
 
 
+def _mean_speeds(sim: GarmentSim) -> list[float]:
+    """Each world's mean particle speed now, m/s."""
+    return [float(np.linalg.norm(v, axis=1).mean()) for v in sim.velocities()]
+
+
 def summary(rows: list[dict]) -> list[tuple[str, int, int]]:
     """(check, worlds that failed it, worlds checked) for each check."""
     flung = [r for r in rows if r["fling_valid"]]
@@ -145,6 +161,8 @@ def summary(rows: list[dict]) -> list[tuple[str, int, int]]:
         ("layers crossed after the fling", sum(r["crossed_after_fling"] > 0 for r in rows), len(rows)),
         ("layers crossed after the drop", sum(r["crossed_after_drop"] > 0 for r in rows), len(rows)),
         ("flung garment pinned in mid-air", sum(r["pinned"] for r in flung), len(flung)),
+        ("still moving after the crumple settled", sum(r["moving_after_crumple"] for r in rows), len(rows)),
+        ("still moving after the drop settled", sum(r["moving_after_drop"] for r in rows), len(rows)),
         ("fling refused or failed", len(rows) - len(flung), len(rows)),
         ("world diverged", sum(r["diverged"] for r in rows), len(rows)),
     ]  # fmt: skip
@@ -178,6 +196,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--moves", type=int, default=2, help="pick-and-place moves a crumple")
     parser.add_argument("--fall-seconds", type=float, default=2.0, help="s after a release")
     parser.add_argument("--pinned-height", type=float, default=0.15, help="m, mean height")
+    parser.add_argument("--rest-speed", type=float, default=0.02, help="m/s, mean speed")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None, help="write the rows to this JSON file")
     parser.add_argument("--png", default=None, help="write the heights' histogram here")
@@ -186,8 +205,8 @@ def main(argv: list[str] | None = None) -> None:
     worlds = args.worlds or (100 if args.device.startswith("cuda") else 4)
     if worlds < 1 or args.rounds < 1 or args.moves < 0:
         parser.error("--worlds and --rounds must be >= 1, --moves >= 0")
-    if not (args.fall_seconds > 0 and args.pinned_height > 0):
-        parser.error("--fall-seconds and --pinned-height must be > 0")
+    if not (args.fall_seconds > 0 and args.pinned_height > 0 and args.rest_speed > 0):
+        parser.error("--fall-seconds, --pinned-height and --rest-speed must be > 0")
     config = sim_config(profile, args.set, device=args.device)
     print(
         f"sim={profile} {' '.join(args.set)} on {args.device}: {worlds} {resolution} tops",
@@ -202,6 +221,7 @@ def main(argv: list[str] | None = None) -> None:
         moves=args.moves,
         fall_seconds=args.fall_seconds,
         pinned_height=args.pinned_height,
+        rest_speed=args.rest_speed,
         seed=args.seed,
         progress=lambda line: print(line, flush=True),
     )
