@@ -7,12 +7,13 @@
 #   WORLDS="1 16" bash tools/gpu_sim_job.sh
 #   JOBS=lists bash tools/gpu_sim_job.sh; JOBS="newton own_colour" bash tools/gpu_sim_job.sh
 #   JOBS=selfplay bash tools/gpu_sim_job.sh  # self-play samples/s only (ugm.data.bench)
+#   JOBS=audit bash tools/gpu_sim_job.sh     # make audit-sim on 64 default tops
 #     # (the others start from the states lists saved: the default settings' drop)
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
 WORLDS=${WORLDS:-1 64}
-JOBS=" ${JOBS:-lists newton own_colour fast selfplay} "
+JOBS=" ${JOBS:-lists newton own_colour fast selfplay audit} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
@@ -36,5 +37,11 @@ if [[ $JOBS == *" selfplay "* ]]; then
   python3 -m ugm.data.bench --device cuda:0 --worlds ${SELFPLAY_WORLDS:-16} --states 2 \
     --out $OUT/selfplay_default.json > $OUT/selfplay_default.log 2>&1
   echo "selfplay_default: rc=$?" >> $OUT/gpu.txt
+fi
+# the physics kept honest at scale: layer order, pinned flings, garments still moving, divergence
+if [[ $JOBS == *" audit "* ]]; then
+  python3 -m ugm.sim.audit --device cuda:0 --worlds ${AUDIT_WORLDS:-64} --out $OUT/audit.json \
+    --png $OUT/audit.png > $OUT/audit.log 2>&1
+  echo "audit: rc=$?" >> $OUT/gpu.txt
 fi
 cat $OUT/gpu.txt
