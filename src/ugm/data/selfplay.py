@@ -133,7 +133,7 @@ def generate_selfplay(
         sim_config: the simulator settings (the Hydra ``sim`` group as plain dicts).
         config: how to deform and observe.
         splits: which splits to generate.
-        progress: show a progress bar (garments/s).
+        progress: show a progress bar (samples/s: one sample is one move, settled and observed).
     """
     shaping = {
         "scheme": SCHEME,

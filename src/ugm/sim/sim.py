@@ -365,11 +365,12 @@ class GarmentSim:
 
     def _pick_place_waypoints(self, worlds, pick, place, q, lift_height) -> list[np.ndarray]:
         """The corners of a pick-and-place path ((n, A, 3) each, m) of ``worlds`` from their
-        ``pick`` to ``place`` points ((n, A, 3), m): up, across, down onto the cloth there."""
+        ``pick`` to ``place`` points ((n, A, 3), m), ``q`` their positions ((V_w, 3) each, m):
+        up, across, down onto the cloth there."""
         place = np.stack(
             [
-                self._lowered_onto_cloth(w, p, to, q[w])
-                for w, p, to in zip(worlds, pick, place, strict=True)
+                self._lowered_onto_cloth(w, p, to, q_w)
+                for w, p, to, q_w in zip(worlds, pick, place, q, strict=True)
             ]
         )
         lift = self.config.gripper.lift_height if lift_height is None else lift_height
@@ -495,9 +496,12 @@ class GarmentSim:
         ``w`` draws from ``[seed[w]]`` alone, so its state does not depend on its index)."""
         q = self.positions()
         pick = np.stack([_drop_pick(q[w], self._world_rng(seed, w)) for w in range(len(q))])
-        up = _with_z(pick, np.full(pick.shape[:2] + (1,), height))
         return self._grasp_move_release(
-            pick, [pick, up, up], speed=None, settle=settle, extra_settle_frames=self._fall(height)
+            pick,
+            _drop_waypoints(pick, height),
+            speed=None,
+            settle=settle,
+            extra_settle_frames=self._fall(height),
         )
 
     def _fall(self, height: float) -> int:
@@ -549,8 +553,12 @@ class GarmentSim:
         :class:`Move` for :meth:`play`; planned on the world's positions now."""
         pick = self._points(pick, "pick", per_world=False)
         place = self._points(place, "place", arms=len(pick), per_world=False)
-        q = self.positions()
-        waypoints = self._pick_place_waypoints([w], pick[None], place[None], q, lift_height)
+        return self._pick_place_move(w, pick, place, self.positions()[w], lift_height, speed)
+
+    def _pick_place_move(self, w, pick, place, q, lift_height=None, speed=None) -> Move:
+        """:meth:`pick_place_move` of checked (A, 3) points, planned on world ``w``'s
+        positions ``q`` ((V, 3), m)."""
+        waypoints = self._pick_place_waypoints([w], pick[None], place[None], [q], lift_height)
         speed = self.config.gripper.speed if speed is None else speed
         path = _sample_path(waypoints, speed, self.config.frame_dt)[:, 0]
         return Move("pick_place", pick, path, self.config.settle_frames)
@@ -558,15 +566,16 @@ class GarmentSim:
     def random_pick_place_move(self, w: int, *, rng: np.random.Generator) -> Move:
         """World ``w``'s random self-play pick-and-place (as one of :meth:`random_deform`'s),
         drawn from ``rng``, as a :class:`Move` for :meth:`play`."""
-        pick, place = self._random_pick_place(w, self.positions()[w], rng)
-        return self.pick_place_move(w, pick, place)
+        q = self.positions()[w]
+        pick, place = self._random_pick_place(w, q, rng)
+        return self._pick_place_move(w, pick, place, q)
 
     def drop_move(self, w: int, *, height: float, rng: np.random.Generator) -> Move:
         """World ``w``'s :meth:`drop` from ``height`` (m), its grasp drawn from ``rng``, as a
         :class:`Move` for :meth:`play`."""
         pick = _drop_pick(self.positions()[w], rng)[None]  # (1, 1, 3)
-        up = _with_z(pick, np.full((1, 1, 1), height))
-        path = _sample_path([pick, up, up], self.config.gripper.speed, self.config.frame_dt)
+        waypoints = _drop_waypoints(pick, height)
+        path = _sample_path(waypoints, self.config.gripper.speed, self.config.frame_dt)
         return Move("drop", pick[0], path[:, 0], self.config.settle_frames + self._fall(height))
 
     def play(self, next_move, on_settled, *, lockstep: bool = False) -> int:
@@ -597,21 +606,22 @@ class GarmentSim:
         frames = 0
         while True:
             finished: list[tuple[int, ActionResult]] = []
-            if not lockstep or not np.any((phase == driving) | (phase == settling)):
+            idle = np.flatnonzero(phase == free)
+            if len(idle) and (not lockstep or not np.any((phase == driving) | (phase == settling))):
+                q = self.positions()  # nothing steps until the new moves start
                 starting = []
-                for w in np.flatnonzero(phase == free):
+                for w in idle:
                     move = next_move(int(w))
                     if move is None:
                         phase[w] = done
                         continue
-                    refusal = self._pick_refusal(w, move.pick, self.positions()[w])
+                    refusal = self._pick_refusal(w, move.pick, q[w])
                     if refusal:
                         finished.append((w, ActionResult(False, refusal)))
                         continue
                     moves[w], motion_frames[w], settle_frames[w] = move, 0, 0
                     starting.append(w)
                 if starting:
-                    q = self.positions()
                     self._attach(starting, [moves[w].pick for w in starting], q)
                     self._load_paths(starting, [moves[w].path for w in starting])
                     phase[starting] = driving
@@ -737,9 +747,8 @@ class GarmentSim:
             or not (1 <= A <= _MAX_ARMS)
             or (arms is not None and A != arms)
         ):
-            want = f"({arms or 'A'}, 3)"
-            if per_world:
-                want = f"(W={self.world_count}, {want[1:]}"
+            arm_shape = f"{arms or 'A'}, 3"
+            want = f"(W={self.world_count}, {arm_shape})" if per_world else f"({arm_shape})"
             raise ValueError(f"{name} must have shape {want} with A = 1 or 2, got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} holds NaN or infinite values")
@@ -1019,6 +1028,13 @@ def _drop_pick(q: np.ndarray, rng) -> np.ndarray:
     """A drop's grasp ((1, 3), m): a random particle of the upper half of ``q`` ((V, 3), m)."""
     top = np.flatnonzero(q[:, 2] >= np.percentile(q[:, 2], 50))
     return q[rng.choice(top)][None].astype(np.float64)
+
+
+def _drop_waypoints(pick: np.ndarray, height: float) -> list[np.ndarray]:
+    """A drop's gripper path corners ((n, A, 3) each, m): straight up from ``pick`` to
+    ``height`` (m above the table), then a hold."""
+    up = _with_z(pick, np.full(pick.shape[:-1] + (1,), height))
+    return [pick, up, up]
 
 
 def _with_z(points: np.ndarray, z: np.ndarray) -> np.ndarray:
