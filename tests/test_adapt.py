@@ -96,12 +96,16 @@ def calibrated(descriptor, shards):
 def adapted(smoke_run, smoke_shards, tmp_path_factory):
     """The smoke checkpoint (BatchNorm calibrated) adapted for a few steps to corner-keypoint
     demos on the three training garments."""
+    torch.manual_seed(0)  # the same fit whatever ran before in this process
     ckpt = smoke_run[3]["ckpt"]
     trained = calibrated(Descriptor.load(ckpt), smoke_shards.load("train"))
     demos = demo_set(smoke_shards.load("train"))
     phase = FewShotAdaptation(demos=demos, negatives=32, points=512)
     out = tmp_path_factory.mktemp("adapt") / "model.ckpt"
-    record = {"task": "fold.test", "lr": 1e-4, "weight_decay": 0.0, "from": ckpt}
+    # lr below ugm-adapt's 1e-4: the smoke checkpoint's unit features are nearly one vector, so
+    # its FA loss is sharp, and 8 Adam steps of 1e-4 overshoot (the loss rose 0.93 -> 0.98-1.19
+    # over three seeds, while 3e-5 brought it to 0.45-0.49)
+    record = {"task": "fold.test", "lr": 3e-5, "weight_decay": 0.0, "from": ckpt}
     adapt(trained, phase, out, adapted=record, steps=8, batch_size=2)
     return trained, Descriptor.load(out), phase, out
 

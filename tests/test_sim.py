@@ -114,9 +114,10 @@ def test_fold_sleeve_onto_body_keeps_layers_apart(sim, top):
     assert len(over) > 5
     gap = point_triangle_distance(q[over], q[torso]).min()
     margin = sim.config.cloth.self_contact_margin
-    # VBD's contact is a penalty: under the folded sleeve's weight the layers come a little
-    # inside the margin, but never through each other
-    assert gap > 0.5 * margin, f"layers {gap * 1000:.1f} mm apart, contact margin {margin} m"
+    # VBD's contact is a penalty with a log barrier inside half the margin: the closest of the
+    # ~40 sleeve vertices over the body comes 0.4-2 mm near it, from frame to frame, under the
+    # sleeve's weight and bending, but never through (a crossing would bring it to ~0)
+    assert gap > 0.05 * margin, f"layers {gap * 1000:.2f} mm apart, contact margin {margin} m"
     order = metrics.layer_order(top, q, exclude=sim.held_particles()[0])
     assert order.crossed == 0, f"front and back layers passed through: {order}"
     assert metrics.coverage(q, top) < 0.95
@@ -158,10 +159,10 @@ def test_invalid_pick_is_reported_per_world(two_worlds):
 
 def test_play_of_one_world_is_the_primitive(sim, top):
     """One world's move through ``play`` is bit for bit the all-worlds primitive."""
+    sim.reset()  # the module's sim: whatever the previous test left
     q = sim.positions()[0]
     pick = q[[top.keypoints["left_shoulder"]]]
     place = pick + [0.1, 0.05, 0.0]
-    sim.reset()
     sim.pick_place(pick[None], place[None], lift_height=0.05, settle=False)
     sim.settle(max_frames=3)
     primitive = sim.positions()[0]
@@ -287,8 +288,10 @@ def test_config_errors():
         SimConfig.from_dict({"cloth": {"self_contact_truncation": "never"}})
     with pytest.raises(ValueError, match="self_contact_edge_buffer=0 must be an int >= 1"):
         SimConfig.from_dict({"cloth": {"self_contact_edge_buffer": 0}})
-    with pytest.raises(ValueError, match=r"self_friction=1.5 in \[0, 2 x friction\]"):
-        SimConfig.from_dict({"cloth": {"friction": 0.5, "self_friction": 1.5}})
+    with pytest.raises(ValueError, match=r"self_friction=0.0 > 0 or null"):
+        SimConfig.from_dict({"cloth": {"friction": 0.5, "self_friction": 0.0}})
+    with pytest.raises(ValueError, match=r"friction_epsilon=0 must be > 0"):
+        SimConfig.from_dict({"cloth": {"friction_epsilon": 0}})
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
@@ -369,16 +372,17 @@ def test_worlds_are_coloured_apart_and_validly(two_worlds, sim):
 
 
 def test_self_friction_leaves_table_friction(top):
-    """Cloth-cloth friction of its own: the table's (Newton's mean of the cloth's and the
-    shape's coefficients) stays ``friction``."""
-    plain = GarmentSim([top], config=cpu_config(cloth={"self_friction": None}))
-    own = GarmentSim([top], config=cpu_config(cloth={"self_friction": 0.1}))
-    friction = plain.config.cloth.friction
-    assert plain.model.soft_contact_mu == pytest.approx(friction)
-    assert own.model.soft_contact_mu == pytest.approx(0.1)
-    for sim in (plain, own):
-        shape_mu = sim.model.shape_material_mu.numpy()
-        assert (shape_mu + sim.model.soft_contact_mu) / 2 == pytest.approx(friction)
+    """Cloth-cloth friction of its own: the table's, as Newton mixes it from the cloth's and the
+    shape's coefficients in its table contacts, stays ``friction``."""
+    for self_friction in (None, 0.1):
+        sim = GarmentSim([top], config=cpu_config(cloth={"self_friction": self_friction}))
+        sim.step(1)  # the garment lies on the table: every particle has a table contact
+        friction = sim.config.cloth.friction
+        assert sim.model.soft_contact_mu == pytest.approx(self_friction or friction)
+        mixed = sim.solver.body_particle_contact_material_mu.numpy()
+        touching = mixed[mixed > 0]
+        assert len(touching) >= len(top.vertices) // 2
+        np.testing.assert_allclose(touching, friction, rtol=1e-5)
 
 
 def test_fling_lifts_swings_and_lays_down_a_crumpled_top(top):

@@ -63,9 +63,16 @@ class ClothConfig:
         contact_ke, contact_kd, friction: cloth-table, cloth-rack and self-contact response.
         self_friction: friction between touching cloth (self-contact) where it should differ
             from ``friction``, which then stays the cloth-table and cloth-rack coefficient;
-            None: ``friction`` everywhere. Newton averages the cloth's coefficient with the
-            shape's for cloth-shape contact, so the shapes get ``2 friction - self_friction``
-            (at most ``2 friction``).
+            None: ``friction`` everywhere. Newton mixes the cloth's coefficient with the
+            shape's by their geometric mean for cloth-shape contact, so the shapes get
+            ``friction^2 / self_friction`` (hence ``self_friction > 0``).
+        friction_epsilon: relative sliding speed below which friction (cloth-cloth, table,
+            rack) is smoothed from Coulomb's constant force to a viscous one, m/s (Newton's
+            IPC-style ``friction_epsilon``, whose default 1e-2 is m/s at metre scale). Far
+            below 1 cm/s the stuck-friction stiffness (mu x normal force / (epsilon x dt))
+            outgrows what the VBD iterations resolve, and touching layers jitter at
+            0.05-0.1 m/s without ever coming to rest (docs/benchmarks.md, "Cloth that
+            comes to rest").
         air_drag: quadratic air drag on each triangle against its normal, 1/m: the cloth
             decelerates by ``air_drag x v_n^2`` (``v_n`` its speed along its normal, m/s),
             i.e. ``rho_air x C_d / (2 x mass per area)``; about 2-5 for cotton (1.2 kg/m^3,
@@ -94,6 +101,7 @@ class ClothConfig:
     contact_kd: float = 10.0
     friction: float = 0.5
     self_friction: float | None = None
+    friction_epsilon: float = 0.01
     air_drag: float = 0.0
 
 
@@ -213,12 +221,16 @@ class SimConfig:
             "self_contact_detection": ("once", "twice", "iterations"),
             "self_contact_truncation": ("colour", "own_colour", "iteration"),
         }
-        if c.friction < 0 or (
-            c.self_friction is not None and not 0 <= c.self_friction <= 2 * c.friction
-        ):
+        if c.friction < 0 or (c.self_friction is not None and not c.self_friction > 0):
             raise ValueError(
                 f"sim config cloth.friction={c.friction!r} must be >= 0 and "
-                f"cloth.self_friction={c.self_friction!r} in [0, 2 x friction] (or null)"
+                f"cloth.self_friction={c.self_friction!r} > 0 or null (Newton mixes the "
+                "cloth's and the table's friction by their geometric mean, so a frictionless "
+                "cloth would make the table frictionless too)"
+            )
+        if not c.friction_epsilon > 0:
+            raise ValueError(
+                f"sim config cloth.friction_epsilon={c.friction_epsilon!r} must be > 0 (m/s)"
             )
         for name, valid in choices.items():
             if getattr(c, name) not in valid:

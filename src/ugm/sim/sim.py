@@ -140,15 +140,15 @@ class GarmentSim:
         ).astype(np.float32)
 
         c = cfg.cloth
-        # cloth-shape friction is Newton's mean of the cloth's and the shape's coefficients;
-        # self-contact uses the cloth's alone
+        # cloth-shape friction is Newton's geometric mean of the cloth's and the shape's
+        # coefficients; self-contact uses the cloth's alone
         self_friction = c.friction if c.self_friction is None else c.self_friction
 
         def new_builder() -> newton.ModelBuilder:
             builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
             builder.default_shape_cfg.ke = c.contact_ke
             builder.default_shape_cfg.kd = c.contact_kd
-            builder.default_shape_cfg.mu = 2 * c.friction - self_friction
+            builder.default_shape_cfg.mu = c.friction**2 / self_friction if c.friction else 0.0
             return builder
 
         builder = new_builder()
@@ -188,6 +188,7 @@ class GarmentSim:
             truncation=c.self_contact_truncation,
             contact_lists=c.self_contact_lists,
             iterations=cfg.iterations,
+            friction_epsilon=c.friction_epsilon * S,
             particle_enable_self_contact=c.self_contact,
             particle_self_contact_margin=c.self_contact_margin * S,
             particle_self_contact_gap=c.self_contact_gap * S,
