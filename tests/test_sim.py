@@ -582,3 +582,26 @@ def test_audit_counts_what_a_speed_up_must_not_give_away(tmp_path, capsys):
         (name, (failed, n)) for name, failed, n in audit.summary([row, {**row, "pinned": True}])
     )
     assert checks["flung garment pinned in mid-air"] == (1, 2)
+
+
+@pytest.mark.slow
+def test_touching_layers_come_to_rest_after_a_move():
+    """After a self-play move the default profile's cloth comes to rest: touching layers do
+    not jitter (with Newton's friction smoothing left at 1e-2 of its centimetre units,
+    0.1 mm/s, the mean particle speed stayed near 0.1 m/s for seconds). ~2 min on 2 cores."""
+    cfg = SimConfig.from_dict(
+        {**OmegaConf.to_container(conf.compose("train", ["sim=default"]).sim), "device": "cpu"}
+    )
+    assert cfg.cloth.friction_epsilon == pytest.approx(0.01)
+    top = make_garment("tops", seed=3, resolution="tiny")
+    sim = GarmentSim([top], config=cfg)
+    assert sim.solver.friction_epsilon == pytest.approx(0.01 * cfg.scale)  # Newton's units
+    pick, place = sim._random_pick_place(0, sim.positions()[0], np.random.default_rng([1, 3, 0]))
+    sim.pick_place(pick[None], place[None], settle=False)
+    settled = sim.settle(max_frames=cfg.settle_frames)
+    assert settled < cfg.settle_frames, "the largest particle never slowed below settle_speed"
+    mean_speed = []
+    for _ in range(20):
+        sim.step(1)
+        mean_speed.append(np.linalg.norm(sim.velocities()[0], axis=1).mean())
+    assert np.mean(mean_speed) < 0.03, f"mean particle speed {np.mean(mean_speed):.3f} m/s"
