@@ -11,6 +11,7 @@ from omegaconf import OmegaConf
 from ugm import conf
 from ugm.garments import make_garment
 from ugm.sim import GarmentSim, RackConfig, SimConfig, metrics
+from ugm.sim.bench import sim_config
 
 
 def cpu_config(**changes) -> SimConfig:
@@ -589,9 +590,7 @@ def test_touching_layers_come_to_rest_after_a_move():
     """After a self-play move the default profile's cloth comes to rest: touching layers do
     not jitter (with Newton's friction smoothing left at 1e-2 of its centimetre units,
     0.1 mm/s, the mean particle speed stayed near 0.1 m/s for seconds). ~2 min on 2 cores."""
-    cfg = SimConfig.from_dict(
-        {**OmegaConf.to_container(conf.compose("train", ["sim=default"]).sim), "device": "cpu"}
-    )
+    cfg = sim_config("default", device="cpu")
     assert cfg.cloth.friction_epsilon == pytest.approx(0.01)
     top = make_garment("tops", seed=3, resolution="tiny")
     sim = GarmentSim([top], config=cfg)
