@@ -93,7 +93,13 @@ def test_garment_set_resumes_and_splits_by_seed(tmp_path):
     counts = {"train": 3, "val": 1, "test": 2}
     first = make_garment_set("dress", counts, root=tmp_path, resolution="tiny", progress=False)
     seeds = {s: [Garment.load(p).seed for p in first.splits[s]] for s in first.splits}
-    assert seeds == {"train": [0, 1, 2], "val": [3], "test": [4, 5]}
+    assert seeds == {"train": [0, 1, 2], "val": [1_000_000], "test": [2_000_000, 2_000_001]}
+    grown = make_garment_set(
+        "dress", {**counts, "train": 4}, root=tmp_path, resolution="tiny", progress=False
+    )  # more training garments: the same held-out ones
+    assert {s: grown.splits[s] for s in ("val", "test")} == {
+        s: first.splits[s] for s in ("val", "test")
+    }
     kept = first.splits["train"][0].stat().st_mtime_ns
     first.splits["test"][1].unlink()  # as if the run died before its last garment
     again = make_garment_set("dress", counts, root=tmp_path, resolution="tiny", progress=False)

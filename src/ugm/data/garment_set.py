@@ -1,9 +1,9 @@
 """The garment set of one category, split by seed into train, val and test, cached on disk.
 
 Layout: ``<root>/<category>-<resolution>-gap<layer_gap>-v<format>/<seed>.npz`` plus
-``set.json`` (``format``: the garment file format, so a new one makes a new set). Seeds of
-the train split come first, then val, then test, so held-out garments stay the same when the
-training set grows. Files are written atomically and existing ones are kept, so an interrupted
+``set.json`` (``format``: the garment file format, so a new one makes a new set). Each split
+draws its seeds from its own range (``SPLIT_SEEDS``: train from 0, val from 1,000,000, test
+from 2,000,000), so the held-out garments stay the same when the training set grows. Files are written atomically and existing ones are kept, so an interrupted
 run resumes where it stopped.
 
 A directory of garment files (``ugm-import ... --out DIR/``) can stand in for one split
@@ -24,6 +24,9 @@ from ugm._atomic import write_json
 from ugm.garments import FORMAT_VERSION, Garment, make_garment
 
 SPLITS = ("train", "val", "test")
+# The first garment seed of each split; a split holds at most SPLIT_SIZE garments.
+SPLIT_SIZE = 1_000_000
+SPLIT_SEEDS = {split: i * SPLIT_SIZE for i, split in enumerate(SPLITS)}
 
 
 @dataclass(frozen=True)
@@ -81,14 +84,15 @@ def make_garment_set(
     if unknown:
         raise ValueError(f"unknown split(s) {sorted(unknown)}: valid are {list(SPLITS)}")
     for split, n in counts.items():
-        if not isinstance(n, int) or n < 0:
-            raise ValueError(f"garment count for split {split!r} must be an int >= 0, got {n!r}")
+        if not isinstance(n, int) or not 0 <= n <= SPLIT_SIZE:
+            raise ValueError(
+                f"garment count for split {split!r} must be an int in [0, {SPLIT_SIZE}], got {n!r}"
+            )
     directory = Path(root) / f"{category}-{resolution}-gap{layer_gap:g}-v{FORMAT_VERSION}"
     directory.mkdir(parents=True, exist_ok=True)
-    seeds, start = {}, 0
-    for split in SPLITS:
-        seeds[split] = list(range(start, start + counts.get(split, 0)))
-        start += counts.get(split, 0)
+    seeds = {
+        split: [SPLIT_SEEDS[split] + i for i in range(counts.get(split, 0))] for split in SPLITS
+    }
     todo = [s for split in SPLITS for s in seeds[split] if not _path(directory, s).exists()]
     for seed in tqdm(todo, desc=f"garments {category}", unit="garment", disable=not progress):
         make_garment(category, seed=seed, resolution=resolution, layer_gap=layer_gap).save(

@@ -1,5 +1,6 @@
-# Self-play data. Garments are split by seed: train seeds come first, then val, then test,
-# so the held-out garments never change when the training set grows.
+# Self-play data. Garments are split by seed, each split from its own range (train from 0, val
+# from 1,000,000, test from 2,000,000), so the held-out garments never change when the
+# training set grows.
 garments:
   train: 64
   val: 8
