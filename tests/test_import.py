@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import shapely
@@ -206,6 +208,23 @@ def test_imported_garments_are_a_split_of_the_garment_set(worn_top, tmp_path):
     cfg.category.name = "dress"
     with pytest.raises(ValueError, match="is tops, the set is dress"):
         garment_set_from_config(cfg, progress=False)
+
+
+def test_evaluations_on_imported_garments_get_their_own_run_directory():
+    """ugm-evaluate resumes from its run directory, so one on imported garments must not share
+    the procedural run's (it would be refused as a run of other settings)."""
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    import ugm.tasks.cli  # noqa: F401  (the run directory's resolvers)
+
+    dirs = []
+    with initialize_config_module(config_module="ugm.conf", version_base="1.3"):
+        for source in ([], ["data.garments.source=/data/imports"]):
+            cfg = compose("evaluate", overrides=source, return_hydra_config=True)
+            dirs.append(Path(OmegaConf.select(cfg, "hydra.run.dir")))
+    assert dirs[0].parent.name == "tops-default"
+    assert dirs[1].parent.name == "tops-default+imports-test" and dirs[0].name == dirs[1].name
 
 
 @pytest.mark.slow

@@ -30,6 +30,6 @@ logger:
   mode: offline       # wandb mode; never needs a login
 hydra:
   run:
-    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}/${policy}-${init}-${ablation}-seed${seed}
+    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}-${init}-${ablation}-seed${seed}
   job:
     chdir: false

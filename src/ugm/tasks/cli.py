@@ -20,7 +20,15 @@ def _task_id_resolver(name, strategy=None) -> str:
     return f"{name}.{strategy}" if name == "fold" and strategy else str(name)
 
 
+def _source_tag_resolver(source=None, split="test") -> str:
+    """``${ugm_source_tag:${data.garments.source},${data.garments.source_split}}``: empty for
+    procedural garments, ``+<directory name>-<split>`` when a garment directory stands in for a
+    split, so evaluations on imported garments get their own run (and resume) directory."""
+    return f"+{Path(str(source)).name}-{split}" if source else ""
+
+
 OmegaConf.register_new_resolver("ugm_task_id", _task_id_resolver, replace=True)
+OmegaConf.register_new_resolver("ugm_source_tag", _source_tag_resolver, replace=True)
 
 
 def tasks_main(argv: list[str] | None = None) -> int:
