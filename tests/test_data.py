@@ -130,6 +130,34 @@ def test_yaw_augment_turns_training_clouds_only(smoke_shards):
         PairConfig(yaw_augment=270.0)
 
 
+def test_scale_augment_scales_training_clouds_by_one_factor_per_garment(smoke_shards):
+    shards = smoke_shards.load("train")
+    factors = {DEFORM: [], OBJECT: []}
+    for i in range(8):
+        a, b = (
+            PairDataset(shards, PairConfig(points=256, positives=4, scale_augment=s), length=8)[i]
+            for s in (0.0, 0.3)
+        )
+        assert all(np.array_equal(a[k], b[k]) for k in a if k not in ("points_a", "points_b"))
+        f = []
+        for key in ("points_a", "points_b"):
+            radius = [np.linalg.norm(c[key] - c[key].mean(0), axis=1) for c in (a, b)]
+            f.append(np.median(radius[1] / radius[0]))
+            np.testing.assert_allclose(radius[1], f[-1] * radius[0], rtol=1e-4, atol=1e-6)
+            np.testing.assert_allclose(a[key].mean(0), b[key].mean(0), atol=1e-5)
+        factors[int(a["kind"])].append(f)
+    f = np.array(factors[DEFORM])
+    assert len(f) and np.allclose(f[:, 0], f[:, 1]) and np.all(np.abs(f - 1) <= 0.3)
+    f = np.array(factors[OBJECT])  # one factor per garment of a cross-object pair
+    assert len(f) and not np.allclose(f[:, 0], f[:, 1]) and np.all(np.abs(f - 1) <= 0.3)
+    fixed = PairDataset(shards, PairConfig(points=256, positives=4, scale_augment=0.3), length=2,
+                        fixed=True)[1]  # fmt: skip
+    fixed_plain = PairDataset(shards, PairConfig(points=256, positives=4), length=2, fixed=True)[1]
+    assert np.array_equal(fixed["points_a"], fixed_plain["points_a"])  # validation: never scaled
+    with pytest.raises(ValueError, match="scale_augment"):
+        PairConfig(scale_augment=1.0)
+
+
 def _pair_keys(loader, epochs: int) -> list[list[bytes]]:
     """What identifies each pair drawn, per epoch: its clouds' point choice and positives."""
     return [

@@ -209,6 +209,29 @@ def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
         run_eval(cfg, tmp_path)
 
 
+def test_descriptor_measures_on_its_own_runs_shards(tmp_path):
+    """A self-play directory is shared by runs with other garment counts: a checkpoint is
+    measured on the shards its own run listed, a directory given on the command line on all."""
+    from ugm.learn.descriptor import Descriptor
+    from ugm.models import PointNet2
+
+    for name in ("2000000.npz", "2000001.npz", "000010.npz"):  # the last: another run's
+        (tmp_path / "test").mkdir(exist_ok=True)
+        (tmp_path / "test" / name).touch()
+    hparams = {"data": str(tmp_path), "shards": {"test": ["2000000.npz", "2000001.npz"]}}
+    descriptor = Descriptor(PointNet2(), category="tops", hparams=hparams)
+    own = descriptor.shard_paths("test")
+    assert [p.name for p in own] == ["2000000.npz", "2000001.npz"]
+    assert len(descriptor.shard_paths("test", tmp_path)) == 3
+    (tmp_path / "test" / "2000001.npz").unlink()
+    with pytest.raises(FileNotFoundError, match=r"2000001\.npz"):
+        descriptor.shard_paths("test")
+    older = Descriptor(PointNet2(), category="tops", hparams={"data": str(tmp_path)})
+    assert len(older.shard_paths("test")) == 2  # a checkpoint that lists none: every shard
+    with pytest.raises(FileNotFoundError, match="set eval_data="):
+        older.shard_paths("val", option="eval_data")
+
+
 def test_wandb_logger_stays_offline_after_another_run_in_the_process(tmp_path):
     """An evaluation's offline wandb run first (wandb then ignores a later ``WANDB_MODE``, which
     is how Lightning's ``offline=True`` speaks), then the training's logger: still offline,

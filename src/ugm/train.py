@@ -146,6 +146,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         temperature=t.temperature,
         category=cfg.category.name,
         data=str(data.directory),
+        shards={split: [path.name for path in paths] for split, paths in data.splits.items()},
         pairs=OmegaConf.to_container(cfg.data.pairs, resolve=True),
         phases=phase_names,
         ablation=ablation_name(phase_names),

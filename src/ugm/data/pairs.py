@@ -48,6 +48,12 @@ class PairConfig:
             a turn about gravity, so a turned state is one the simulator could have made
             (the camera looks straight down; only its perspective differs slightly).
             Validation and test pairs are never turned.
+        scale_augment: training clouds are scaled about their centroid by a factor uniform in
+            ``[1 - this, 1 + this]`` (0: off): one factor for both clouds of a cross-deformation
+            pair (the same garment, made larger or smaller), one per cloud of a cross-object
+            pair (garments of more different sizes than the set holds). The states stay the
+            simulator's; only their size changes, so this widens the sizes the network sees,
+            not the shapes. Validation and test pairs are never scaled.
     """
 
     points: int = 10000
@@ -57,6 +63,7 @@ class PairConfig:
     match_tolerance: float = 0.005
     negative_radius: float = 0.03
     yaw_augment: float = 0.0
+    scale_augment: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("points", "positives", "negatives"):
@@ -73,6 +80,8 @@ class PairConfig:
             raise ValueError(
                 f"pairs.yaw_augment must be in [0, 180] degrees, got {self.yaw_augment}"
             )
+        if not 0.0 <= self.scale_augment < 1.0:
+            raise ValueError(f"pairs.scale_augment must be in [0, 1), got {self.scale_augment}")
 
     @classmethod
     def from_dict(cls, values: dict) -> PairConfig:
@@ -123,6 +132,12 @@ def turned_about_vertical(points: np.ndarray, degrees: float) -> np.ndarray:
     rotation = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]], dtype=points.dtype)
     centroid = points.mean(axis=0)
     return (points - centroid) @ rotation.T + centroid
+
+
+def scaled_about_centroid(points: np.ndarray, factor: float) -> np.ndarray:
+    """(N, 3) points scaled by ``factor`` about their centroid."""
+    centroid = points.mean(axis=0)
+    return ((points - centroid) * factor + centroid).astype(points.dtype)
 
 
 def deformation_matches(a: View, b: View, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -283,6 +298,11 @@ class PairDataset(torch.utils.data.Dataset):
             for key in ("points_a", "points_b"):
                 angle = rng.uniform(-self.config.yaw_augment, self.config.yaw_augment)
                 pair[key] = turned_about_vertical(pair[key], angle)
+        if self.config.scale_augment > 0 and not self.fixed:
+            s = self.config.scale_augment
+            factor = rng.uniform(1 - s, 1 + s, size=2 if kind == OBJECT else 1)
+            for key, f in zip(("points_a", "points_b"), np.broadcast_to(factor, 2), strict=True):
+                pair[key] = scaled_about_centroid(pair[key], f)
         return pair
 
     def _kind(self, rng: np.random.Generator) -> int:

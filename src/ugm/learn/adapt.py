@@ -132,11 +132,9 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
             f"ckpt {cfg.ckpt} is already adapted (to {was['task']!r}): adapt the trained "
             f"checkpoint it came from, {was['from']}"
         )
-    data_dir = Path(cfg.eval_data or trained.hparams.get("data") or "")
-    split = data_dir / cfg.split
-    shard_paths = sorted(split.glob("*.npz"))
-    if not shard_paths:
-        raise FileNotFoundError(f"no {cfg.split} shards at {split} (set eval_data=<self-play dir>)")
+    shard_paths = trained.shard_paths(
+        cfg.split, cfg.eval_data, option="eval_data"
+    )  # FileNotFoundError names it
     task, name = configured.configured_task(cfg)
     demos = configured.demo_set(cfg, task, name, shots=int(cfg.shots))
     demo_file = str(cfg.demo or configured.demo_path(cfg, name, int(cfg.shots)))
@@ -172,7 +170,7 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
         "before": OursPolicy(cfg.ckpt, demos, device=device),
         "after": OursPolicy(model_path, demos, device=device),
     }
-    shards = SelfPlaySet(data_dir, {cfg.split: shard_paths}).load(cfg.split)
+    shards = SelfPlaySet(shard_paths[0].parent.parent, {cfg.split: shard_paths}).load(cfg.split)
     stages = task.stages(category)
     metrics, records = evaluate_task_points(policies, stages, shards, progress=progress)
     write_json(run_dir / "metrics.json", metrics)

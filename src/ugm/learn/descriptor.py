@@ -45,6 +45,33 @@ class Descriptor:
         model.load_state_dict(weights)
         return cls(model, category=hparams.get("category", "?"), device=device, hparams=hparams)
 
+    def shard_paths(
+        self,
+        split: str,
+        selfplay_dir: str | os.PathLike | None = None,
+        *,
+        option: str = "selfplay_dir",
+    ) -> list[Path]:
+        """The self-play shards of ``split`` to measure this network on: every shard in
+        ``selfplay_dir/<split>`` when a directory is given (e.g. imported garments' self-play);
+        else those of the run that trained it (its data directory holds the shards of every
+        run that shared it, e.g. with other garment counts). FileNotFoundError when none,
+        naming ``option``, the setting that gives the directory."""
+        data_dir = Path(selfplay_dir or self.hparams.get("data") or "")
+        names = (self.hparams.get("shards") or {}).get(split) if selfplay_dir is None else None
+        if names is None:  # a directory given, or a checkpoint that lists no shards
+            paths = sorted((data_dir / split).glob("*.npz"))
+        else:
+            paths = [data_dir / split / name for name in names]
+            missing = [str(p) for p in paths if not p.is_file()]
+            if missing:
+                raise FileNotFoundError(f"{len(missing)} {split} shard(s) missing: {missing[:3]}")
+        if not paths:
+            raise FileNotFoundError(
+                f"no {split} shards at {data_dir / split} (set {option}=<self-play dir>)"
+            )
+        return paths
+
     @torch.no_grad()
     def features(self, points) -> np.ndarray:
         """points (N, 3) float32, m -> (N, D) float32 unit-length features."""

@@ -253,13 +253,8 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
 
     descriptor = Descriptor.load(cfg.ckpt, device=cfg.device)  # FileNotFoundError names it
     hparams = descriptor.hparams
-    data_dir = Path(cfg.selfplay_dir or hparams.get("data") or "")
-    split_dir = data_dir / cfg.split
-    if not split_dir.is_dir():
-        raise FileNotFoundError(
-            f"no {cfg.split} shards at {split_dir} (set selfplay_dir=<self-play dir>)"
-        )
-    data = SelfPlaySet(data_dir, {cfg.split: sorted(split_dir.glob("*.npz"))})
+    paths = descriptor.shard_paths(cfg.split, cfg.selfplay_dir)  # FileNotFoundError names it
+    data = SelfPlaySet(paths[0].parent.parent, {cfg.split: paths})
     config = {
         "category": descriptor.category,
         "ckpt": str(cfg.ckpt),

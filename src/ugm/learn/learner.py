@@ -21,6 +21,8 @@ class CorrespondenceLearner(L.LightningModule):
         temperature: InfoNCE temperature tau.
         category: the garment category.
         data: the self-play directory trained on.
+        shards: the shard file names of each split this run used (that directory also holds
+            the shards of other runs that shared it).
         pairs: the pair settings (``ugm.data.PairConfig`` as a dict).
         phases, ablation: the training phases and the ablation they make.
 
@@ -39,6 +41,7 @@ class CorrespondenceLearner(L.LightningModule):
         temperature: float = 0.1,
         category: str = "tops",
         data: str | None = None,
+        shards: dict[str, list[str]] | None = None,
         pairs: dict | None = None,
         phases: list[str] | None = None,
         ablation: str = "full",
