@@ -9,7 +9,9 @@ category:
 data:
   garments: {train: 8, val: 2, test: 3}
   selfplay: {states: 3, points: 3000, worlds: 1, workers: 2}
-  pairs: {points: 2048}
+  # scale_augment: measured on this profile (docs/benchmarks.md, issue 12): held-out error
+  # 22.8 -> 19.4 cm on deformation pairs and 37.3 -> 27.7 cm across garments, 2 seeds
+  pairs: {points: 2048, scale_augment: 0.5}
   batch_size: 4
   num_workers: 0
 trainer:
