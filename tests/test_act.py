@@ -89,7 +89,13 @@ def scene(smoke_run, tmp_path_factory):
     depth = camera.centre[2] + np.random.default_rng(0).normal(0.0, DEPTH_NOISE, len(rays))
     table = camera.centre + rays * depth[:, None]  # the table z = 0, seen with the same noise
     assert len(table) > 0.5 * res * res
+    # The segmentation's floor between the two: the simulated cloth rests at about its particle
+    # radius above the table (2.6-4 mm with the depth noise), close to ugm-act's default floor
+    # of 3 mm, which is set for real cloth (1-2 mm thick) and real cameras' noise.
+    highest_table, lowest_cloth = table[:, 2].max(), obs.points[:, 2].min()
+    assert highest_table < lowest_cloth, "the table's noise reaches the cloth: no floor between"
     return {
+        "floor": 0.5 * (highest_table + lowest_cloth),  # m above the table
         "root": root,
         "ckpt": ckpt,
         "points": obs.points.astype(np.float64),  # (N, 3) world, m
@@ -149,7 +155,7 @@ def test_ugm_act_command_matches_ugm_evaluate_with_extrinsics(scene, tmp_path):
     command = [
         sys.executable, "-m", "ugm.act.cli", f"cloud={cloud}", f"camera={extrinsics}",
         f"ckpt={scene['ckpt']}", f"demo={scene['demo']}", f"hydra.run.dir={out}",
-        "policy_device=cpu", *with_cpu(f"paths.root_dir={scene['root']}", *SETTINGS),
+        "policy_device=cpu", f"garment.min_height={scene['floor']:.6f}", *with_cpu(f"paths.root_dir={scene['root']}", *SETTINGS),
     ]  # fmt: skip
     proc = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
