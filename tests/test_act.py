@@ -155,7 +155,8 @@ def test_ugm_act_command_matches_ugm_evaluate_with_extrinsics(scene, tmp_path):
     command = [
         sys.executable, "-m", "ugm.act.cli", f"cloud={cloud}", f"camera={extrinsics}",
         f"ckpt={scene['ckpt']}", f"demo={scene['demo']}", f"hydra.run.dir={out}",
-        "policy_device=cpu", f"garment.min_height={scene['floor']:.6f}", *with_cpu(f"paths.root_dir={scene['root']}", *SETTINGS),
+        "policy_device=cpu", f"garment.min_height={scene['floor']:.6f}",
+        *with_cpu(f"paths.root_dir={scene['root']}", *SETTINGS),
     ]  # fmt: skip
     proc = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

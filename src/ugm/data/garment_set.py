@@ -3,8 +3,9 @@
 Layout: ``<root>/<category>-<resolution>-gap<layer_gap>-v<format>/<seed>.npz`` plus
 ``set.json`` (``format``: the garment file format, so a new one makes a new set). Each split
 draws its seeds from its own range (``SPLIT_SEEDS``: train from 0, val from 1,000,000, test
-from 2,000,000), so the held-out garments stay the same when the training set grows. Files are written atomically and existing ones are kept, so an interrupted
-run resumes where it stopped.
+from 2,000,000), so the held-out garments stay the same when the training set grows. Files
+are written atomically and existing ones are kept, so an interrupted run resumes where it
+stopped.
 
 A directory of garment files (``ugm-import ... --out DIR/``) can stand in for one split
 (``data.garments.source=DIR``, ``data.garments.source_split=test``): e.g. train on procedural

@@ -111,7 +111,7 @@ def _warn_if_constant(descriptor, points, ckpt) -> None:
 
 def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[str, float]:
     """``ugm-adapt``: adapts ``cfg.ckpt`` to the task and measures it; returns the metrics."""
-    from ugm.data.selfplay import SelfPlaySet
+    from ugm.data import Shard
     from ugm.learn.descriptor import Descriptor
     from ugm.learn.evaluate import log_eval_run
     from ugm.learn.phases import FewShotAdaptation
@@ -132,9 +132,8 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
             f"ckpt {cfg.ckpt} is already adapted (to {was['task']!r}): adapt the trained "
             f"checkpoint it came from, {was['from']}"
         )
-    shard_paths = trained.shard_paths(
-        cfg.split, cfg.eval_data, option="eval_data"
-    )  # FileNotFoundError names it
+    # FileNotFoundError names the missing shards or the setting to give
+    shard_paths = trained.shard_paths(cfg.split, cfg.eval_data, option="eval_data")
     task, name = configured.configured_task(cfg)
     demos = configured.demo_set(cfg, task, name, shots=int(cfg.shots))
     demo_file = str(cfg.demo or configured.demo_path(cfg, name, int(cfg.shots)))
@@ -170,7 +169,7 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
         "before": OursPolicy(cfg.ckpt, demos, device=device),
         "after": OursPolicy(model_path, demos, device=device),
     }
-    shards = SelfPlaySet(shard_paths[0].parent.parent, {cfg.split: shard_paths}).load(cfg.split)
+    shards = [Shard.load(path) for path in shard_paths]
     stages = task.stages(category)
     metrics, records = evaluate_task_points(policies, stages, shards, progress=progress)
     write_json(run_dir / "metrics.json", metrics)

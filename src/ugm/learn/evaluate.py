@@ -248,13 +248,12 @@ def report_correspondence(
 
 def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
     """``ugm-eval-corr``: evaluate ``cfg.ckpt`` on its held-out garments."""
-    from ugm.data.selfplay import SelfPlaySet
+    from ugm.data import Shard
     from ugm.learn.descriptor import Descriptor
 
     descriptor = Descriptor.load(cfg.ckpt, device=cfg.device)  # FileNotFoundError names it
     hparams = descriptor.hparams
     paths = descriptor.shard_paths(cfg.split, cfg.selfplay_dir)  # FileNotFoundError names it
-    data = SelfPlaySet(paths[0].parent.parent, {cfg.split: paths})
     config = {
         "category": descriptor.category,
         "ckpt": str(cfg.ckpt),
@@ -264,7 +263,7 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
     }
     return report_correspondence(
         descriptor.model,
-        data.load(cfg.split),
+        [Shard.load(path) for path in paths],
         PairConfig.from_dict(hparams.get("pairs") or {}),
         out_dir,
         n_pairs=cfg.pairs,
