@@ -112,7 +112,9 @@ def test_oracle_beats_random_on_paired_unfold_episodes(root):
     once by the oracle and by the random policy. One fling's outcome turns on chaotic contact
     (a float rounding's difference flips it; docs/benchmarks.md, "Per-colour contact lists"),
     so the fast tier's two episodes decide nothing; these 8 gave oracle - random +0.17 +- 0.10
-    coverage on 2026-12-16 (about 6 min on 2 cores)."""
+    coverage on 2026-12-16 (about 6 min on 2 cores), on the test split's old seeds (tops 2-5,
+    before each split had its own seed range); not rerun on the new ones. With the task's 3
+    flings on the new seeds: oracle 4/8 unfolded, random 0/8 (docs/benchmarks.md)."""
     unfold = [o for o in UNFOLD if not o.startswith("episodes=")] + ["episodes=8", "gifs=0"]
     coverage = {}
     for policy in ("oracle", "random"):
