@@ -25,7 +25,7 @@ from ugm.tasks import (
     wilson_interval,
 )
 from ugm.tasks.cli import record, tasks_main
-from ugm.tasks.harness import read_episodes
+from ugm.tasks.harness import evaluate, read_episodes
 
 BUILT_IN = {
     "unfold",
@@ -181,6 +181,16 @@ def test_unfold_flings_the_best_scored_pair_and_the_widest_of_a_tie():
     assert best[1] == int(np.argmax(np.where(np.arange(4) == 1, -1.0, width)))
     scored = np.array([[0.9, 0.9, 0.1, 0.1, 0.2, 0.2, 0.3, 0.3]] * 2)  # a learned policy's
     assert unfold.choose_pairs(episodes, scored).tolist() == [0, 0]
+    # a preference decides ties only, in its order; a single name is one preference
+    corners = unfold.configure(prefer="bottom_corners")
+    assert corners.prefer == ("bottom_corners",)
+    assert corners.choose_pairs(episodes, tied).tolist() == [2, 2]
+    assert corners.choose_pairs(episodes, scored).tolist() == [0, 0]
+    tied[1, 4] = -0.01  # world 1: the bottom corners not quite found either
+    both = unfold.configure(prefer=["bottom_corners", "sleeve_middles"])
+    assert both.choose_pairs(episodes, tied).tolist() == [2, 3]
+    with pytest.raises(ValueError, match=r"\['hems'\] are not tops grasp pairs; valid are"):
+        unfold.configure(prefer=["hems"]).choose_pairs(episodes, tied)
 
 
 def test_episode_file_drops_a_torn_last_line(tmp_path):
@@ -259,3 +269,22 @@ def test_settings_file_guards_against_mixing_results(tmp_path):
     with pytest.raises(ValueError, match=r"other settings \(changed: \['seed'\]\)"):
         _check_settings(tmp_path / SETTINGS_FILE, {"policy": "oracle", "seed": 1})
     assert json.loads((tmp_path / SETTINGS_FILE).read_text())["seed"] == 0
+
+
+def test_evaluation_on_the_val_split_has_its_own_run_directory(tmp_path):
+    """Settings are chosen on the val split; its results must never resume the test split's."""
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    with initialize_config_module(config_module="ugm.conf", version_base="1.3"):
+        dirs = [
+            Path(
+                OmegaConf.select(compose("evaluate", o, return_hydra_config=True), "hydra.run.dir")
+            )
+            for o in ([], ["split=val"])
+        ]
+    assert dirs[1].name == dirs[0].name + "-val" and dirs[0].parent == dirs[1].parent
+    with pytest.raises(
+        ValueError, match=r"split must be one of \['train', 'val', 'test'\], got 'dev'"
+    ):
+        evaluate(compose_cfg("evaluate", "split=dev", f"paths.root_dir={tmp_path}"), tmp_path)

@@ -1,9 +1,9 @@
 """``unfold``: fling the garment flat with two arms (paper Section 5).
 
 Four candidate grasp pairs per category; the pair whose two points the policy scores best
-(mean score) is flung, the widest of those tied. At most ``max_flings`` flings, stopping early once the normalised
-coverage exceeds ``stop_coverage``; success when the final normalised coverage exceeds
-``success_coverage``.
+(mean score) is flung; of those tied, the first of ``prefer``, else the widest. At most
+``max_flings`` flings, stopping early once the normalised coverage exceeds ``stop_coverage``;
+success when the final normalised coverage exceeds ``success_coverage``.
 """
 
 from __future__ import annotations
@@ -46,20 +46,27 @@ class Unfold(Task):
         max_flings: at most this many flings.
         stop_coverage: stop once the normalised coverage exceeds this.
         success_coverage: success when the final normalised coverage exceeds this.
-        tie_tolerance: pairs whose mean scores are this close to the best count as tied
-            (then the widest is flung).
+        tie_tolerance: pairs whose mean scores are this close to the best count as tied.
+        prefer: pair names (``PAIRS``) flung first among tied pairs, in this order; tied pairs
+            not named go by width (the widest first). Empty: the widest of the tie.
     """
 
     max_flings: int = 3
     stop_coverage: float = 0.8
     success_coverage: float = 0.85
     tie_tolerance: float = 1e-6
+    prefer: tuple[str, ...] = ()
 
     summary_metrics: ClassVar[dict[str, str]] = {
         "mean_coverage": "coverage",
         "mean_initial_coverage": "initial_coverage",
         "mean_flings": "flings",
     }
+
+    def __post_init__(self):
+        # one name from the command line (task.params.prefer=bottom_corners) or a list
+        prefer = (self.prefer,) if isinstance(self.prefer, str) else tuple(self.prefer)
+        object.__setattr__(self, "prefer", prefer)
 
     def stages(self, category: str) -> tuple[Stage, ...]:
         self.check_category(category)
@@ -103,18 +110,28 @@ class Unfold(Task):
 
     def choose_pairs(self, episodes: Episodes, scores) -> np.ndarray:
         """(W,) index into the category's pairs of the pair each world flings: the best mean
-        score; among pairs within ``tie_tolerance`` of it, the widest (the pair whose keypoints
-        lie farthest apart on the flat garment, the stretch a fling needs). A learned policy's
-        scores rarely tie; the oracle's do (every point found within an edge scores 0), and
-        then this is its choice."""
+        score; among pairs within ``tie_tolerance`` of it, the first of ``prefer`` tied, else
+        the widest (the pair whose keypoints lie farthest apart on the flat garment, the
+        stretch a fling needs). A learned policy's scores rarely tie; the oracle's do (every
+        point found within an edge scores 0), and then this is its choice."""
         pairs = PAIRS[episodes.category]
+        names = [name for name, _, _ in pairs]
+        unknown = [name for name in self.prefer if name not in names]
+        if unknown:
+            raise ValueError(
+                f"unfold prefer: {unknown} are not {episodes.category} grasp pairs; "
+                f"valid are {names}"
+            )
+        # rank of each pair: the preferred ones first, in their order
+        rank = np.array([-self.prefer.index(n) if n in self.prefer else -np.inf for n in names])
         W = episodes.world_count
         mean = self.pair_scores(np.asarray(scores).reshape(W, 2 * len(pairs)))  # (W, pairs)
         out = np.zeros(W, dtype=np.int64)
         for w, g in enumerate(episodes.garments):
             width = np.array([np.linalg.norm(flat_xy(a, g) - flat_xy(b, g)) for _, a, b in pairs])
             tied = mean[w] >= mean[w].max() - self.tie_tolerance
-            out[w] = int(np.argmax(np.where(tied, width, -np.inf)))
+            order = np.lexsort((width, rank))  # ascending by rank, then width: the last wins
+            out[w] = int(order[tied[order]][-1])
         return out
 
     def rollout(self, episodes: Episodes, policy) -> None:

@@ -19,6 +19,7 @@ init: ${task.init}    # FLAT | RAND | DROP | FLING, those the task allows
 episodes: 100
 worlds: 16            # episodes simulated together, one simulator world each
 seed: 0
+split: test           # garments evaluated on: test (results) or val (choosing settings first)
 ckpt: null            # policy=ours: a checkpoint written by ugm-train
 demo: null            # policy=ours: a demo file; default: ugm-demo's path for the task
 ablation: full        # a label for the report (which model variant the checkpoint is)
@@ -30,6 +31,6 @@ logger:
   mode: offline       # wandb mode; never needs a login
 hydra:
   run:
-    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}-${init}-${ablation}-seed${seed}
+    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}-${init}-${ablation}-seed${seed}${ugm_split_tag:${split}}
   job:
     chdir: false

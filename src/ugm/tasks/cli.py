@@ -27,8 +27,15 @@ def _source_tag_resolver(source=None, split="test") -> str:
     return f"+{Path(str(source)).name}-{split}" if source else ""
 
 
+def _split_tag_resolver(split="test") -> str:
+    """``${ugm_split_tag:${split}}``: empty for the test split, ``-<split>`` otherwise, so an
+    evaluation on the val split never resumes (or overwrites) the test split's results."""
+    return "" if str(split) == "test" else f"-{split}"
+
+
 OmegaConf.register_new_resolver("ugm_task_id", _task_id_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_source_tag", _source_tag_resolver, replace=True)
+OmegaConf.register_new_resolver("ugm_split_tag", _split_tag_resolver, replace=True)
 
 
 def tasks_main(argv: list[str] | None = None) -> int:

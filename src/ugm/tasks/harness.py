@@ -85,7 +85,12 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
         raise ValueError(f"episodes and worlds must be >= 1, got {n_episodes} and {worlds}")
     sim_config = configured.task_sim_config(cfg, task)
     options = configured.initial_options(cfg)
-    garments = configured.garments(cfg, "test")
+    from ugm.data import SPLITS
+
+    split = cfg.get("split", "test")
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {list(SPLITS)}, got {split!r}")
+    garments = configured.garments(cfg, split)
     settings = _settings(cfg, name, sim_config, options)
 
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -317,6 +322,9 @@ def _garment_settings(cfg) -> dict:
     if garments.get("source") is None:
         garments.pop("source", None)
         garments.pop("source_split", None)
+    split = cfg.get("split", "test")
+    if split != "test":  # results on the test split keep the settings they had before
+        garments["split"] = split
     return garments
 
 

@@ -5,3 +5,5 @@ params:
   max_flings: 3
   stop_coverage: 0.8      # stop flinging once normalised coverage exceeds this
   success_coverage: 0.85  # success: final normalised coverage above this
+  prefer: []              # grasp pairs flung first when scores tie (the oracle's do), in order;
+                          #   e.g. [bottom_corners]. Empty: the widest tied pair
