@@ -276,6 +276,35 @@ def test_hang_on_the_rack():
     assert check.success, check.reason
     with pytest.raises(ValueError, match="rack"):
         GarmentSim([g], config=cpu_config()).hang(pick)
+    # the default 2 cm rod suits default garments; tiny ones slip through it
+    with pytest.raises(
+        ValueError, match=r"rod_radius=0.02 m is too thin for garments with 0.0\d\d m"
+    ):
+        GarmentSim([g], config=cpu_config(rack={}))
+
+
+def test_hang_carries_the_garment_over_the_rods_middle():
+    """A top lying behind the rod and past its end (the rod is 0.6 m long, the neck 0.5 m from
+    its middle): carried straight over, it would miss the rod; the hang lifts it on its own side,
+    carries it to the middle and across (here towards -y). Checked at the release, before the
+    garment settles: whether it then stays is the drape's balance, not the carry's."""
+    g = make_garment("tops", seed=4, resolution="tiny", sleeve_length=0.3)
+    rack = {"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035, "rod_length": 0.6}
+    sim = GarmentSim([g], config=cpu_config(rack=rack))
+    sim.set_positions([g.vertices + np.array([0.5, 0.8, 0.0], dtype=np.float32)])
+    q = sim.positions()[0]
+    neck = q[g.keypoints["neck_back_center"]]
+    assert neck[0] > 0.3 + 0.15 and neck[1] > 0.3 + 0.2  # beyond the rod's end, behind it
+    results = sim.hang(neck[None, None], settle=False)
+    assert results[0].valid, results
+    q = sim.positions()[0]
+    check = metrics.hang_check(
+        q, rod_start=(-0.3, 0.3, 0.8), rod_end=(0.3, 0.3, 0.8), rod_radius=0.035
+    )
+    assert check.success, check.reason
+    assert abs(q[:, 0].mean()) < 0.15  # over the rod's middle
+    below = q[:, 2] < 0.8
+    assert (q[below, 1] < 0.3).sum() > 20 and (q[below, 1] > 0.3).sum() > 20  # on both sides
 
 
 def test_config_errors():

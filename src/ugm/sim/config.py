@@ -155,7 +155,9 @@ class RackConfig:
     """A hanging rack: a vertical post and a horizontal rod, both capsules.
 
     The cloth meets colliders with its particles (mesh vertices), so the rod must be thicker
-    than the gaps between them: radius + particle radius above half the mesh edge length.
+    than the gaps between them: radius + particle radius at least 0.7 x the garments' edge
+    length (``GarmentSim`` raises otherwise; the default 2 cm rod suits the default resolution,
+    tiny garments need about 3.5 cm).
 
     Attributes:
         rod_height: height of the rod's axis above the table, m.

@@ -165,10 +165,10 @@ def main(argv: list[str] | None = None) -> int:
         config = _sim_config(
             args.sim, rack=args.action == "hang", device=args.device, rod_radius=args.rod_radius
         )
+        sim = GarmentSim([garment], config=config)  # raises on a rod too thin for the mesh
     except ValueError as err:
         print(f"ugm-sim-demo: {err}", file=sys.stderr)
         return 2
-    sim = GarmentSim([garment], config=config)
     frames, results = record(sim, args.action, every=args.every, seed=args.seed)
     path = write_animation(frames, garment, args.out, rack=config.rack)
     print(f"{args.action}: {results[0]}; wrote {path} ({len(frames)} frames)")

@@ -117,6 +117,8 @@ class GarmentSim:
             cfg = dataclasses.replace(cfg, device=device)
         if cfg.device == "auto":
             cfg = dataclasses.replace(cfg, device="cuda:0" if wp.is_cuda_available() else "cpu")
+        if cfg.rack is not None:
+            _check_rod(cfg.rack.rod_radius, cfg.cloth.particle_radius, garments)
         self.config = cfg
         self.device = cfg.device
         self.garments = list(garments)
@@ -672,14 +674,19 @@ class GarmentSim:
         settle: bool = True,
         active=None,
     ) -> list[ActionResult]:
-        """Hang on the rack: grasp, lift above the rod, carry over it, lower behind it until
-        about ``drape`` of the garment's length hangs behind, release, settle. Needs
+        """Hang on the rack: grasp, lift above the rod, carry over its middle, lower on the far
+        side until about ``drape`` of the garment's length hangs there, release, settle. Needs
         ``config.rack``.
+
+        The grasped points are lifted on their own side of the rod (moved off the rod's line
+        first where they lie under it), carried along the rod to its middle (the rod is
+        ``rack.rod_length`` long: a garment carried over near an end, or past it, slides off or
+        misses), then across it, so the cloth always falls over the rod.
 
         Args:
             pick: (W, A, 3) grasp points, m.
             clearance: how far above the rod the grasped points pass, m.
-            drape: fraction of each garment's flat length (along y) lowered behind the rod.
+            drape: fraction of each garment's flat length (along y) lowered on the far side.
             active: (W,) bool, the worlds that act (default all), as for :meth:`pick_place`.
         """
         rack = self.config.rack
@@ -687,14 +694,20 @@ class GarmentSim:
             raise ValueError("hang needs a rack: set sim config rack (e.g. RackConfig())")
         pick = self._points(pick, "pick")
         over = rack.rod_height + rack.rod_radius + clearance
+        beside = rack.rod_radius + 0.06  # m, the grasped points' distance from the rod's axis in y
+        side = np.where(pick[..., 1].mean(axis=1) <= rack.rod_y, 1.0, -1.0)[:, None]  # (W, 1)
+        start_y = rack.rod_y - side * np.maximum(side * (rack.rod_y - pick[..., 1]), beside)
         above = _with_z(pick, np.full(pick.shape[:2] + (1,), over))
-        beyond = above.copy()
-        beyond[..., 1] = rack.rod_y + rack.rod_radius + 0.06
+        above[..., 1] = start_y
+        middle = above.copy()
+        middle[..., 0] -= pick[..., 0].mean(axis=1, keepdims=True)  # the rod is centred on x = 0
+        beyond = middle.copy()
+        beyond[..., 1] = rack.rod_y + side * beside
         length = np.array([np.ptp(g.vertices[:, 1]) for g in self.garments])
         low = rack.rod_height - drape * length
         lowered = _with_z(beyond, np.broadcast_to(low[:, None, None], pick.shape[:2] + (1,)))
         return self._grasp_move_release(
-            pick, [pick, above, beyond, lowered], speed=None, settle=settle, active=active
+            pick, [pick, above, middle, beyond, lowered], speed=None, settle=settle, active=active
         )
 
     # ----------------------------------------------------------------------- internals
@@ -1036,6 +1049,28 @@ def _drop_waypoints(pick: np.ndarray, height: float) -> list[np.ndarray]:
     ``height`` (m above the table), then a hold."""
     up = _with_z(pick, np.full(pick.shape[:-1] + (1,), height))
     return [pick, up, up]
+
+
+ROD_EDGE_RATIO = 0.7
+"""The rod's radius plus the particle radius must reach this times a garment's edge length.
+
+The cloth meets colliders only with its particles (sphere-swept mesh vertices), so a rod whose
+radius plus the particle radius is below a triangle's circumradius (0.58 x the edge of an
+equilateral one) slips through the triangle's middle; a hanging garment's edges stretch by
+about 20%. Measured on tiny tops (4.7 cm edges, 2-core CPU, 2026-12-17): hung flat by the back
+neck point, 1 of 4 stayed on a 2 cm rod (they slid through it) and 4 of 4 on a 3.5 cm one."""
+
+
+def _check_rod(rod_radius: float, particle_radius: float, garments) -> None:
+    """ValueError when the rack's rod is too thin for a garment's mesh (``ROD_EDGE_RATIO``)."""
+    edge = max(float(g.edge_length) for g in garments)
+    need = ROD_EDGE_RATIO * edge - particle_radius
+    if rod_radius < need:
+        raise ValueError(
+            f"rack rod_radius={rod_radius:g} m is too thin for garments with {edge:.3f} m edges: "
+            f"the cloth slips through it between its particles (radius {particle_radius:g} m). "
+            f"Use rod_radius >= {need:.3f} m (e.g. task.rack.rod_radius={math.ceil(need * 1000) / 1000:g})"
+        )
 
 
 def _with_z(points: np.ndarray, z: np.ndarray) -> np.ndarray:

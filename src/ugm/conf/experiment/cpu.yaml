@@ -6,6 +6,8 @@ profile: cpu
 profile_note: 2 CPU cores, tiny garments, <= 20 minutes; use experiment=paper on a GPU
 category:
   resolution: tiny
+task:
+  rack: {rod_radius: 0.04}  # tiny garments' 5 cm edges slip through the 2 cm rod (ugm.sim.RackConfig)
 data:
   garments: {train: 8, val: 2, test: 3}
   selfplay: {states: 3, points: 3000, worlds: 1, workers: 2}
