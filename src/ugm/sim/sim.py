@@ -1069,7 +1069,8 @@ def _check_rod(rod_radius: float, particle_radius: float, garments) -> None:
         raise ValueError(
             f"rack rod_radius={rod_radius:g} m is too thin for garments with {edge:.3f} m edges: "
             f"the cloth slips through it between its particles (radius {particle_radius:g} m). "
-            f"Use rod_radius >= {need:.3f} m (e.g. task.rack.rod_radius={math.ceil(need * 1000) / 1000:g})"
+            f"Use rod_radius >= {need:.3f} m (for ugm-evaluate: "
+            f"task.rack.rod_radius={math.ceil(need * 1000) / 1000:g})"
         )
 
 
