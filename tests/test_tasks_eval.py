@@ -155,7 +155,8 @@ def test_fold_runs_with_oracle_and_random(root):
 
 
 def test_hang_runs_with_oracle_and_random(root):
-    rack = ("task.rack.rod_height=0.8", "task.rack.rod_y=0.3", "task.rack.rod_radius=0.04")
+    # 7 cm edges need a 4.5 cm rod (ugm.sim.sim.ROD_EDGE_RATIO)
+    rack = ("task.rack.rod_height=0.8", "task.rack.rod_y=0.3", "task.rack.rod_radius=0.045")
     for policy in ("oracle", "random"):
         summary, records, run_dir = run(
             root,
