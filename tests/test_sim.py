@@ -587,6 +587,50 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
     sim.reset()
 
 
+def test_truncation_keeps_the_table_and_projection_keeps_the_slide(top):
+    """With ``self_contact_table_plane`` a step into the table is cut at the table top; with
+    projection passes the cut takes only the step's downward part, so the particle still
+    slides its full way along the table (the scale alone shortens the slide too)."""
+    import warp as wp
+
+    sim = GarmentSim([top], config=cpu_config(cloth={"self_contact_table_plane": True}))
+    solver, S = sim.solver, sim.config.scale
+    state = sim._state_0
+    solver._collision_detection_penetration_free(state)
+    pos = state.particle_q
+    z = pos.numpy()[:, 2]
+    assert z.min() >= 0
+    P = len(z)
+    step = np.zeros((P, 3), dtype=np.float32)
+    step[:, 0] = 0.005 * S  # 5 mm along the table
+    step[:, 2] = -z - 0.01 * S  # to 1 cm below the table top
+    gamma = solver.dat_conservative_bound_relaxation
+    ends = {}
+    for passes in (0, 2):
+        displacement = wp.array(step, dtype=wp.vec3)
+        ts = wp.ones(P, dtype=float)
+        solver.contact_lists.truncate(
+            solver.contact_lists.all_bucket,
+            pos,
+            displacement,
+            sim.model.tri_indices,
+            sim.model.edge_indices,
+            gamma,
+            ts,
+            project_passes=passes,
+            floor_z=solver.floor_z,
+        )
+        ends[passes] = pos.numpy() + ts.numpy()[:, None] * displacement.numpy()
+    for passes, end in ends.items():
+        assert end[:, 2].min() >= -1e-6 * S, f"{passes} passes: a particle below the table"
+    slid = {passes: (end[:, 0] - pos.numpy()[:, 0]) / S for passes, end in ends.items()}
+    # (a few particles also have in-sheet contacts, whose planes take part of their slide)
+    assert slid[0].mean() < 0.002, "the scaled step should have lost most of its slide"
+    assert np.median(slid[2]) == pytest.approx(0.005, abs=1e-6) and slid[2].mean() > 0.0045
+    with pytest.raises(ValueError, match="self_contact_projection_passes=-1"):
+        SimConfig.from_dict({"cloth": {"self_contact_projection_passes": -1}})
+
+
 def test_audit_counts_what_a_speed_up_must_not_give_away(tmp_path, capsys):
     """``python -m ugm.sim.audit`` from the flat state (no crumple): a fling of a flat top
     keeps its layers in order, lands and does not diverge; the rows and the summary agree."""

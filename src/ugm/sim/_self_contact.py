@@ -345,12 +345,78 @@ def _cut(
     d: wp.vec3,
     gamma: float,
     eps: float,
+    project: int,
     truncation_t_out: wp.array[float],
+    push_out: wp.array[wp.vec3],
+    push_count_out: wp.array[float],
 ):
-    """Particle ``i`` (at ``p``, moving by ``delta``) kept on the ``n`` side of the plane."""
-    t = planar_truncation_t(p, delta, n, d, gamma, eps)
-    if t < 1.0:
-        wp.atomic_min(truncation_t_out, i, t)
+    """Particle ``i`` (at ``p``, moving by ``delta``) kept on the ``n`` side of the plane:
+    ``project == 0`` lowers its step scale (Newton's ``planar_truncation_t``); ``project == 1``
+    adds to its push along ``n`` the normal part of the step that crosses the plane (its end
+    then keeps the ``1 - gamma`` share of its clearance that the scaled step keeps), and
+    counts the plane."""
+    if project == 0:
+        t = planar_truncation_t(p, delta, n, d, gamma, eps)
+        if t < 1.0:
+            wp.atomic_min(truncation_t_out, i, t)
+    else:
+        s0 = wp.dot(n, p - d) - eps
+        s1 = s0 + wp.dot(n, delta)
+        push = float(0.0)  # noqa: UP018 (a Warp variable the branches assign)
+        if s0 >= 0.0:
+            if s1 < 0.0:
+                push = (1.0 - gamma) * s0 - s1
+        elif s1 < s0:  # a wrong-side start may not go deeper (as Newton's)
+            push = s0 - s1
+        if push > 0.0:
+            wp.atomic_add(push_out, i, push * n)
+            wp.atomic_add(push_count_out, i, 1.0)
+
+
+@wp.kernel
+def truncate_at_floor(
+    floor_z: float,
+    gamma: float,
+    project: int,
+    pos: wp.array[wp.vec3],
+    displacement_in: wp.array[wp.vec3],
+    truncation_t_out: wp.array[float],
+    push_out: wp.array[wp.vec3],
+    push_count_out: wp.array[float],
+):
+    """The table as one more division plane: every particle's centre kept above ``floor_z``
+    (a particle already below may rise, not sink further), as ``_cut`` keeps it on its side
+    of a contact's plane."""
+    i = wp.tid()
+    up = wp.vec3(0.0, 0.0, 1.0)
+    _cut(
+        i,
+        pos[i],
+        displacement_in[i],
+        up,
+        wp.vec3(0.0, 0.0, floor_z),
+        gamma,
+        0.0,
+        project,
+        truncation_t_out,
+        push_out,
+        push_count_out,
+    )
+
+
+@wp.kernel
+def apply_mean_push(
+    push: wp.array[wp.vec3],
+    push_count: wp.array[float],
+    displacement: wp.array[wp.vec3],
+):
+    """Every pushed particle's step moved by the mean of its pushes (the pushes zeroed)."""
+    i = wp.tid()
+    count = push_count[i]
+    if count > 0.0:
+        displacement[i] = displacement[i] + push[i] / count
+        push[i] = wp.vec3(0.0)
+        push_count[i] = 0.0
 
 
 @wp.kernel
@@ -365,11 +431,15 @@ def truncate_listed(
     buckets: Buckets,
     separators: Separators,
     gamma: float,
+    project: int,
     truncation_t_out: wp.array[float],
+    push_out: wp.array[wp.vec3],
+    push_count_out: wp.array[float],
 ):
     """Newton's ``apply_planar_truncation_parallel_by_collision`` over one bucket's records:
     each pair's division plane (its direction from ``_find_separators``), every one of its
-    four vertices cut to its side. ``pos``: the detection's positions."""
+    four vertices cut to its side (``project``: pushed back across it, see ``_cut``).
+    ``pos``: the detection's positions."""
     i = buckets.ee_start[bucket] + wp.tid()
     while i < buckets.ee_start[bucket + 1]:
         slot = buckets.ee_entries[i]
@@ -392,10 +462,58 @@ def truncate_listed(
                 approach_b,
                 eps,
             )
-            _cut(a0, pos[a0], da0, n, d, gamma, eps, truncation_t_out)
-            _cut(a1, pos[a1], da1, n, d, gamma, eps, truncation_t_out)
-            _cut(b0, pos[b0], db0, -n, d, gamma, eps, truncation_t_out)
-            _cut(b1, pos[b1], db1, -n, d, gamma, eps, truncation_t_out)
+            _cut(
+                a0,
+                pos[a0],
+                da0,
+                n,
+                d,
+                gamma,
+                eps,
+                project,
+                truncation_t_out,
+                push_out,
+                push_count_out,
+            )
+            _cut(
+                a1,
+                pos[a1],
+                da1,
+                n,
+                d,
+                gamma,
+                eps,
+                project,
+                truncation_t_out,
+                push_out,
+                push_count_out,
+            )
+            _cut(
+                b0,
+                pos[b0],
+                db0,
+                -n,
+                d,
+                gamma,
+                eps,
+                project,
+                truncation_t_out,
+                push_out,
+                push_count_out,
+            )
+            _cut(
+                b1,
+                pos[b1],
+                db1,
+                -n,
+                d,
+                gamma,
+                eps,
+                project,
+                truncation_t_out,
+                push_out,
+                push_count_out,
+            )
         i += workers
 
     i = buckets.vt_start[bucket] + wp.tid()
@@ -419,10 +537,48 @@ def truncate_listed(
                 approach_t,
                 eps,
             )
-            _cut(v, pos[v], dv, n, d, gamma, eps, truncation_t_out)
-            _cut(ta, pos[ta], d1, -n, d, gamma, eps, truncation_t_out)
-            _cut(tb, pos[tb], d2, -n, d, gamma, eps, truncation_t_out)
-            _cut(tc, pos[tc], d3, -n, d, gamma, eps, truncation_t_out)
+            _cut(
+                v, pos[v], dv, n, d, gamma, eps, project, truncation_t_out, push_out, push_count_out
+            )
+            _cut(
+                ta,
+                pos[ta],
+                d1,
+                -n,
+                d,
+                gamma,
+                eps,
+                project,
+                truncation_t_out,
+                push_out,
+                push_count_out,
+            )
+            _cut(
+                tb,
+                pos[tb],
+                d2,
+                -n,
+                d,
+                gamma,
+                eps,
+                project,
+                truncation_t_out,
+                push_out,
+                push_count_out,
+            )
+            _cut(
+                tc,
+                pos[tc],
+                d3,
+                -n,
+                d,
+                gamma,
+                eps,
+                project,
+                truncation_t_out,
+                push_out,
+                push_count_out,
+            )
         i += workers
 
 
@@ -466,6 +622,9 @@ class ColourContactLists:
         self.separators.ee_normal = wp.zeros(ee_slots, dtype=wp.vec3, device=device)
         self.separators.ee_support = wp.zeros(ee_slots, dtype=wp.vec3, device=device)
         self.separators.ee_gap_eps = wp.zeros(ee_slots, dtype=wp.vec2, device=device)
+        particles = particle_colors.shape[0]
+        self._push = wp.zeros(particles, dtype=wp.vec3, device=device)  # (P,) sim units
+        self._push_count = wp.zeros(particles, dtype=float, device=device)  # (P,)
 
     def build(self, pos: wp.array, tri_indices: wp.array, edge_indices: wp.array) -> None:
         """Sort the records now in ``collision_info`` into the buckets and find their
@@ -532,24 +691,54 @@ class ColourContactLists:
         edge_indices: wp.array,
         gamma: float,
         truncation_ts: wp.array,
+        *,
+        project_passes: int = 0,
+        floor_z: float | None = None,
     ) -> None:
         """Lower ``truncation_ts`` ((P,) float) so that every record of ``bucket`` keeps its
-        vertices (at ``pos`` + ``displacement``) on their sides of its division plane."""
-        wp.launch(
-            truncate_listed,
-            dim=self.workers,
-            inputs=[
-                bucket,
-                self.workers,
-                pos,
-                displacement,
-                tri_indices,
-                edge_indices,
-                self.collision_info,
-                self.buckets,
-                self.separators,
-                gamma,
-            ],
-            outputs=[truncation_ts],
-            device=self.device,
-        )
+        vertices (at ``pos`` + ``displacement``) on their sides of its division plane, and,
+        with ``floor_z`` (sim units), every particle's centre above that height (the table:
+        its contact is a penalty force, which touching layers held apart by the planes could
+        ratchet through, docs/benchmarks.md).
+
+        With ``project_passes`` > 0, first that many times: every vertex whose step crosses
+        a plane is pushed back along the planes' normals by the mean of the crossings,
+        ``displacement`` ((P,) vec3) updated in place. A step that slides along a plane then
+        keeps its sliding part, where the scale alone would shorten the whole step; the scale
+        that follows keeps Newton's guarantee whatever the pushes did."""
+        for project in [1] * project_passes + [0]:
+            wp.launch(
+                truncate_listed,
+                dim=self.workers,
+                inputs=[
+                    bucket,
+                    self.workers,
+                    pos,
+                    displacement,
+                    tri_indices,
+                    edge_indices,
+                    self.collision_info,
+                    self.buckets,
+                    self.separators,
+                    gamma,
+                    project,
+                ],
+                outputs=[truncation_ts, self._push, self._push_count],
+                device=self.device,
+            )
+            if floor_z is not None:
+                wp.launch(
+                    truncate_at_floor,
+                    dim=displacement.shape[0],
+                    inputs=[floor_z, gamma, project, pos, displacement],
+                    outputs=[truncation_ts, self._push, self._push_count],
+                    device=self.device,
+                )
+            if project:
+                wp.launch(
+                    apply_mean_push,
+                    dim=displacement.shape[0],
+                    inputs=[self._push, self._push_count],
+                    outputs=[displacement],
+                    device=self.device,
+                )

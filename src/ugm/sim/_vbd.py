@@ -51,13 +51,27 @@ TRUNCATION_SCHEDULES = ("colour", "own_colour", "iteration")
 class TruncatingVBD(newton.solvers.SolverVBD):
     """``SolverVBD`` whose self-contact runs on per-colour contact lists (``contact_lists``) and
     whose truncation runs on ``truncation`` (one of ``TRUNCATION_SCHEDULES``; see the module
-    docstring); other arguments are SolverVBD's."""
+    docstring), each truncation after ``projection_passes`` pushes of the crossing steps back
+    along the planes' normals (``ColourContactLists.truncate``; 0: Newton's scale alone),
+    and with ``floor_z`` (sim units) the table's plane at that height truncated against too;
+    other arguments are SolverVBD's."""
 
-    def __init__(self, model, *, truncation: str = "colour", contact_lists: bool = True, **kwargs):
+    def __init__(
+        self,
+        model,
+        *,
+        truncation: str = "colour",
+        contact_lists: bool = True,
+        projection_passes: int = 0,
+        floor_z: float | None = None,
+        **kwargs,
+    ):
         if truncation not in TRUNCATION_SCHEDULES:
             raise ValueError(
                 f"truncation={truncation!r}: valid are {', '.join(TRUNCATION_SCHEDULES)}"
             )
+        if projection_passes < 0:
+            raise ValueError(f"projection_passes={projection_passes!r} must be >= 0")
         # Newton's ring-2 contact filter, built here with sparse products (its own Python loops
         # were most of a build): the detector is made without one, then given these lists.
         self_contact = kwargs.get("particle_enable_self_contact", False)  # Newton's default
@@ -70,6 +84,8 @@ class TruncatingVBD(newton.solvers.SolverVBD):
         if ring_filter:
             self._set_ring_filter(kwargs.get("collision_pipeline"))
         self.truncation = truncation
+        self.projection_passes = projection_passes
+        self.floor_z = floor_z
         self._color = -1  # the colour whose solve just ran; -1 outside the colour loop
         self._ones = wp.ones(model.particle_count, dtype=float, device=self.device)
         self.contact_lists = (
@@ -79,7 +95,13 @@ class TruncatingVBD(newton.solvers.SolverVBD):
                 len(model.particle_color_groups),
                 device=self.device,
             )
-            if self.particle_enable_self_contact and (contact_lists or truncation != "colour")
+            if self.particle_enable_self_contact
+            and (
+                contact_lists
+                or truncation != "colour"
+                or projection_passes > 0
+                or floor_z is not None
+            )
             else None
         )
         # Newton's iteration with the listed self-contact launch covers what a garment scene
@@ -272,6 +294,8 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             self.model.edge_indices,
             self.dat_conservative_bound_relaxation,
             self.truncation_ts,
+            project_passes=self.projection_passes,
+            floor_z=self.floor_z,
         )
         self._apply(self.truncation_ts, bound, state)
         return None

@@ -47,6 +47,15 @@ class ClothConfig:
             Newton's own), ``"own_colour"`` (after every colour over the contacts that colour
             moved: the same guarantee, fewer planes) or ``"iteration"`` (once per iteration
             over every contact, the colours between clamped to the isotropic bound only).
+        self_contact_projection_passes: before each truncation, push every particle whose
+            step crosses a contact plane back along the planes' normals this many times (the
+            mean of its crossings each time), so that a step sliding along a plane keeps its
+            sliding part; the truncation's scale then keeps Newton's guarantee. 0: Newton's
+            scale alone, which shortens the whole step of a particle near any plane.
+        self_contact_table_plane: truncate every particle's step against the table's plane
+            too (its centre never goes below the table top), as against a contact's plane.
+            The table's contact is otherwise a penalty force alone, and crumpled layers held
+            apart by the self-contact planes sank through it by up to 2 cm.
         self_contact_lists: sort the detected pairs by colour after each detection, so that a
             colour's self-contact launches walk only its own pairs (``ugm.sim._self_contact``;
             the same forces up to float rounding); false runs Newton's kernels, which walk
@@ -92,6 +101,8 @@ class ClothConfig:
     self_contact_detection: str = "twice"
     self_contact_detection_interval: int = 1
     self_contact_truncation: str = "colour"
+    self_contact_projection_passes: int = 0
+    self_contact_table_plane: bool = False
     self_contact_lists: bool = True
     self_contact_vertex_buffer: int = 32
     self_contact_edge_buffer: int = 64
@@ -229,6 +240,14 @@ class SimConfig:
                 f"cloth.self_friction={c.self_friction!r} > 0 or null (Newton mixes the "
                 "cloth's and the table's friction by their geometric mean, so a frictionless "
                 "cloth would make the table frictionless too)"
+            )
+        if not (
+            isinstance(c.self_contact_projection_passes, int)
+            and c.self_contact_projection_passes >= 0
+        ):
+            raise ValueError(
+                "sim config cloth.self_contact_projection_passes="
+                f"{c.self_contact_projection_passes!r} must be an int >= 0"
             )
         if not c.friction_epsilon > 0:
             raise ValueError(

@@ -189,6 +189,8 @@ class GarmentSim:
             self.model,
             truncation=c.self_contact_truncation,
             contact_lists=c.self_contact_lists,
+            projection_passes=c.self_contact_projection_passes,
+            floor_z=0.0 if c.self_contact_table_plane else None,
             iterations=cfg.iterations,
             friction_epsilon=c.friction_epsilon * S,
             particle_enable_self_contact=c.self_contact,
