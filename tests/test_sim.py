@@ -474,7 +474,7 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
     import warp as wp
     from newton._src.solvers.vbd import particle_vbd_kernels as vbd
 
-    from ugm.sim._self_contact import accumulate_listed_self_contact
+    from ugm.sim._self_contact import ColourContactLists, accumulate_listed_self_contact
 
     sim, rng = two_worlds, np.random.default_rng(0)
     folded = []
@@ -517,14 +517,24 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
             lambda p: np.column_stack([edges[p[:, 0]], edges[p[:, 1]]]),
         ),
     }
+    # the GPU's sort counts each bucket on many lanes; 7 lanes here sort the same records
+    laned = ColourContactLists(
+        info, model.particle_colors, lists.all_bucket, device=sim.device, lanes=7
+    )
+    laned.build(solver.pos_prev_collision_detection, model.tri_indices, model.edge_indices)
     for kind, (slots, pair_colours) in kinds.items():
         assert len(slots) > 100, f"too few {kind} pairs for a test: {len(slots)}"
-        start = getattr(lists.buckets, f"{kind}_start").numpy()
-        entries = getattr(lists.buckets, f"{kind}_entries").numpy()
-        for bucket in range(lists.all_bucket + 1):
-            want = slots if bucket == lists.all_bucket else slots[(pair_colours == bucket).any(1)]
-            got = entries[start[bucket] : start[bucket + 1]]
-            np.testing.assert_array_equal(np.sort(got), np.sort(want), err_msg=f"{kind} {bucket}")
+        for sorted_by in (lists, laned):
+            start = getattr(sorted_by.buckets, f"{kind}_start").numpy()
+            entries = getattr(sorted_by.buckets, f"{kind}_entries").numpy()
+            for bucket in range(lists.all_bucket + 1):
+                want = (
+                    slots if bucket == lists.all_bucket else slots[(pair_colours == bucket).any(1)]
+                )
+                got = entries[start[bucket] : start[bucket + 1]]
+                np.testing.assert_array_equal(
+                    np.sort(got), np.sort(want), err_msg=f"{kind} {bucket}"
+                )
 
     P, dt = model.particle_count, 1.0 / 300
     q_prev = wp.array(

@@ -50,6 +50,7 @@ from newton._src.solvers.vbd.rigid_vbd_kernels import (
 __all__ = ["ColourContactLists"]
 
 _BUCKET_SLACK = 5  # buckets a record can land in: its (at most 4) distinct colours + "all"
+_CUDA_LANES = 256  # counters per bucket in the sort on a GPU
 
 
 @wp.struct
@@ -78,9 +79,13 @@ class Separators:
 
 
 @wp.func
-def _put(bucket: int, slot: int, fill: int, counts: wp.array[int], entries: wp.array[int]):
-    """Count ``slot`` into ``bucket`` (``fill == 0``), or write it at the bucket's cursor."""
-    at = wp.atomic_add(counts, bucket, 1)
+def _put(
+    bucket: int, slot: int, fill: int, lane: int, counts: wp.array2d[int], entries: wp.array[int]
+):
+    """Count ``slot`` into ``bucket`` on ``lane`` (``fill == 0``), or write it at that lane's
+    cursor. A bucket counts on many lanes so that the threads do not all wait on one counter
+    (one counter per bucket took 16 ms a detection on 64 tops on an H200)."""
+    at = wp.atomic_add(counts, bucket, lane, 1)
     if fill != 0:
         entries[at] = slot
 
@@ -94,18 +99,19 @@ def _put_4(
     c3: int,
     all_bucket: int,
     fill: int,
-    counts: wp.array[int],
+    lane: int,
+    counts: wp.array2d[int],
     entries: wp.array[int],
 ):
     """``slot`` into the buckets of its distinct colours ``c0..c3`` and into ``all_bucket``."""
-    _put(c0, slot, fill, counts, entries)
+    _put(c0, slot, fill, lane, counts, entries)
     if c1 != c0:
-        _put(c1, slot, fill, counts, entries)
+        _put(c1, slot, fill, lane, counts, entries)
     if c2 != c0 and c2 != c1:
-        _put(c2, slot, fill, counts, entries)
+        _put(c2, slot, fill, lane, counts, entries)
     if c3 != c0 and c3 != c1 and c3 != c2:
-        _put(c3, slot, fill, counts, entries)
-    _put(all_bucket, slot, fill, counts, entries)
+        _put(c3, slot, fill, lane, counts, entries)
+    _put(all_bucket, slot, fill, lane, counts, entries)
 
 
 @wp.kernel
@@ -116,13 +122,16 @@ def _sort_records(
     particle_colors: wp.array[int],
     all_bucket: int,
     fill: int,
-    vt_counts: wp.array[int],
-    ee_counts: wp.array[int],
+    vt_counts: wp.array2d[int],
+    ee_counts: wp.array2d[int],
     vt_entries: wp.array[int],
     ee_entries: wp.array[int],
 ):
-    """One pass over the detection buffers (Newton's layout: a thread group per row)."""
+    """One pass over the detection buffers (Newton's layout: a thread group per row); counts
+    (and cursors) are (buckets, lanes), a thread's lane fixed by its id, so both passes put a
+    record on the same lane."""
     t_id = wp.tid()
+    lane = t_id % vt_counts.shape[1]
     row = t_id // NUM_THREADS_PER_COLLISION_PRIMITIVE
     first = t_id % NUM_THREADS_PER_COLLISION_PRIMITIVE
 
@@ -141,6 +150,7 @@ def _sort_records(
                     particle_colors[edge_indices[e2, 3]],
                     all_bucket,
                     fill,
+                    lane,
                     ee_counts,
                     ee_entries,
                 )
@@ -161,6 +171,7 @@ def _sort_records(
                     particle_colors[tri_indices[tri, 2]],
                     all_bucket,
                     fill,
+                    lane,
                     vt_counts,
                     vt_entries,
                 )
@@ -168,21 +179,38 @@ def _sort_records(
 
 
 @wp.kernel
+def _lane_cursors(counts: wp.array2d[int], totals: wp.array[int]):
+    """Per bucket (one thread each): its total, and each lane's count replaced by the lane's
+    exclusive prefix within the bucket."""
+    b = wp.tid()
+    total = int(0)  # noqa: RUF046, UP018 (a Warp variable the loop adds to)
+    for lane in range(counts.shape[1]):
+        n = counts[b, lane]
+        counts[b, lane] = total
+        total += n
+    totals[b] = total
+
+
+@wp.kernel
 def _bucket_starts(
-    bucket_count: int,
-    vt_counts: wp.array[int],
-    ee_counts: wp.array[int],
+    vt_totals: wp.array[int],
+    ee_totals: wp.array[int],
     buckets: Buckets,
 ):
-    """Exclusive prefix sums (``start[b]..start[b + 1]`` is bucket ``b``); the counts become the
-    fill cursors."""
+    """Exclusive prefix sums of the bucket totals (``start[b]..start[b + 1]`` is bucket ``b``)."""
     buckets.vt_start[0] = 0
     buckets.ee_start[0] = 0
-    for b in range(bucket_count):
-        buckets.vt_start[b + 1] = buckets.vt_start[b] + vt_counts[b]
-        buckets.ee_start[b + 1] = buckets.ee_start[b] + ee_counts[b]
-        vt_counts[b] = buckets.vt_start[b]
-        ee_counts[b] = buckets.ee_start[b]
+    for b in range(vt_totals.shape[0]):
+        buckets.vt_start[b + 1] = buckets.vt_start[b] + vt_totals[b]
+        buckets.ee_start[b + 1] = buckets.ee_start[b] + ee_totals[b]
+
+
+@wp.kernel
+def _offset_cursors(vt_cursors: wp.array2d[int], ee_cursors: wp.array2d[int], buckets: Buckets):
+    """Each lane's cursor moved to its bucket's start: the fill pass writes there."""
+    b, lane = wp.tid()
+    vt_cursors[b, lane] = vt_cursors[b, lane] + buckets.vt_start[b]
+    ee_cursors[b, lane] = ee_cursors[b, lane] + buckets.ee_start[b]
 
 
 @wp.kernel
@@ -600,14 +628,27 @@ class ColourContactLists:
         workers: threads of every launch over a bucket (each strides over its records).
     """
 
-    def __init__(self, collision_info, particle_colors: wp.array, colour_count: int, *, device):
+    def __init__(
+        self,
+        collision_info,
+        particle_colors: wp.array,
+        colour_count: int,
+        *,
+        device,
+        lanes: int | None = None,
+    ):
         self.collision_info = collision_info
         self.particle_colors = particle_colors
         self.all_bucket = colour_count
         self.device = wp.get_device(device)
         self.workers = self.device.sm_count * 1024 if self.device.is_cuda else 1
-        self._vt_counts = wp.zeros(colour_count + 1, dtype=int, device=device)
-        self._ee_counts = wp.zeros(colour_count + 1, dtype=int, device=device)
+        if lanes is None:  # counters per bucket in the sort (one thread on the CPU: no waits)
+            lanes = _CUDA_LANES if self.device.is_cuda else 1
+        buckets = colour_count + 1
+        self._vt_counts = wp.zeros((buckets, lanes), dtype=int, device=device)
+        self._ee_counts = wp.zeros((buckets, lanes), dtype=int, device=device)
+        self._vt_totals = wp.zeros(buckets, dtype=int, device=device)
+        self._ee_totals = wp.zeros(buckets, dtype=int, device=device)
         vt_slots = collision_info.vertex_colliding_triangles.shape[0] // 2
         ee_slots = collision_info.edge_colliding_edges.shape[0] // 2
         self.buckets = Buckets()
@@ -654,16 +695,25 @@ class ColourContactLists:
                 ],
                 device=self.device,
             )
-            if fill == 0:
+            if fill == 0:  # the counts become the lanes' write cursors
+                buckets, lanes = self._vt_counts.shape
+                for counts, totals in (
+                    (self._vt_counts, self._vt_totals),
+                    (self._ee_counts, self._ee_totals),
+                ):
+                    wp.launch(
+                        _lane_cursors, dim=buckets, inputs=[counts, totals], device=self.device
+                    )
                 wp.launch(
                     _bucket_starts,
                     dim=1,
-                    inputs=[
-                        self.all_bucket + 1,
-                        self._vt_counts,
-                        self._ee_counts,
-                        self.buckets,
-                    ],
+                    inputs=[self._vt_totals, self._ee_totals, self.buckets],
+                    device=self.device,
+                )
+                wp.launch(
+                    _offset_cursors,
+                    dim=(buckets, lanes),
+                    inputs=[self._vt_counts, self._ee_counts, self.buckets],
                     device=self.device,
                 )
         wp.launch(
