@@ -102,7 +102,7 @@ class ClothConfig:
     self_contact_detection_interval: int = 1
     self_contact_truncation: str = "colour"
     self_contact_projection_passes: int = 0
-    self_contact_table_plane: bool = False
+    self_contact_table_plane: bool = True
     self_contact_lists: bool = True
     self_contact_vertex_buffer: int = 32
     self_contact_edge_buffer: int = 64

@@ -23,7 +23,7 @@ cloth:
   self_contact_detection_interval: 1
   self_contact_truncation: colour   # colour (Newton's) | own_colour | iteration
   self_contact_projection_passes: 0 # pushes of crossing steps back along contact normals
-  self_contact_table_plane: false   # the table as a truncation plane too
+  self_contact_table_plane: true    # the table as a truncation plane too
   self_contact_lists: true          # per-colour contact lists (false: Newton's full scans)
   self_contact_vertex_buffer: 32    # vertex-triangle contacts kept per vertex
   self_contact_edge_buffer: 64      # edge-edge contacts kept per edge
