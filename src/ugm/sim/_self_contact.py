@@ -306,6 +306,19 @@ def accumulate_listed_self_contact(
         i += workers
 
 
+@wp.struct
+class Cuts:
+    """Where a truncation pass puts its cuts: ``project == 0``, each particle's step scale
+    (``truncation_ts``, (P,) float, lowered); else each particle's summed push along the
+    planes' normals and the planes counted (``push`` (P,) vec3, sim units; ``push_count``
+    (P,) float)."""
+
+    project: int
+    truncation_ts: wp.array[float]
+    push: wp.array[wp.vec3]
+    push_count: wp.array[float]
+
+
 @wp.func
 def _coordinate_eps(p0: wp.vec3, p1: wp.vec3, p2: wp.vec3, p3: wp.vec3):
     """Newton's separation band for a pair at these positions."""
@@ -366,27 +379,17 @@ def _find_separators(
 
 @wp.func
 def _cut(
-    i: int,
-    p: wp.vec3,
-    delta: wp.vec3,
-    n: wp.vec3,
-    d: wp.vec3,
-    gamma: float,
-    eps: float,
-    project: int,
-    truncation_t_out: wp.array[float],
-    push_out: wp.array[wp.vec3],
-    push_count_out: wp.array[float],
+    i: int, p: wp.vec3, delta: wp.vec3, n: wp.vec3, d: wp.vec3, gamma: float, eps: float, cuts: Cuts
 ):
     """Particle ``i`` (at ``p``, moving by ``delta``) kept on the ``n`` side of the plane:
-    ``project == 0`` lowers its step scale (Newton's ``planar_truncation_t``); ``project == 1``
-    adds to its push along ``n`` the normal part of the step that crosses the plane (its end
-    then keeps the ``1 - gamma`` share of its clearance that the scaled step keeps), and
-    counts the plane."""
-    if project == 0:
+    with ``cuts.project == 0`` its step scale lowered (Newton's ``planar_truncation_t``);
+    else the normal part of its step that crosses the plane added to its push along ``n``
+    (its end then keeps the ``1 - gamma`` share of its clearance that the scaled step keeps)
+    and the plane counted."""
+    if cuts.project == 0:
         t = planar_truncation_t(p, delta, n, d, gamma, eps)
         if t < 1.0:
-            wp.atomic_min(truncation_t_out, i, t)
+            wp.atomic_min(cuts.truncation_ts, i, t)
     else:
         s0 = wp.dot(n, p - d) - eps
         s1 = s0 + wp.dot(n, delta)
@@ -397,39 +400,24 @@ def _cut(
         elif s1 < s0:  # a wrong-side start may not go deeper (as Newton's)
             push = s0 - s1
         if push > 0.0:
-            wp.atomic_add(push_out, i, push * n)
-            wp.atomic_add(push_count_out, i, 1.0)
+            wp.atomic_add(cuts.push, i, push * n)
+            wp.atomic_add(cuts.push_count, i, 1.0)
 
 
 @wp.kernel
 def truncate_at_floor(
     floor_z: float,
     gamma: float,
-    project: int,
     pos: wp.array[wp.vec3],
     displacement_in: wp.array[wp.vec3],
-    truncation_t_out: wp.array[float],
-    push_out: wp.array[wp.vec3],
-    push_count_out: wp.array[float],
+    cuts: Cuts,
 ):
     """The table as one more division plane: every particle's centre kept above ``floor_z``
     (a particle already below may rise, not sink further), as ``_cut`` keeps it on its side
     of a contact's plane."""
     i = wp.tid()
-    up = wp.vec3(0.0, 0.0, 1.0)
-    _cut(
-        i,
-        pos[i],
-        displacement_in[i],
-        up,
-        wp.vec3(0.0, 0.0, floor_z),
-        gamma,
-        0.0,
-        project,
-        truncation_t_out,
-        push_out,
-        push_count_out,
-    )
+    floor = wp.vec3(0.0, 0.0, floor_z)
+    _cut(i, pos[i], displacement_in[i], wp.vec3(0.0, 0.0, 1.0), floor, gamma, 0.0, cuts)
 
 
 @wp.kernel
@@ -459,14 +447,11 @@ def truncate_listed(
     buckets: Buckets,
     separators: Separators,
     gamma: float,
-    project: int,
-    truncation_t_out: wp.array[float],
-    push_out: wp.array[wp.vec3],
-    push_count_out: wp.array[float],
+    cuts: Cuts,
 ):
     """Newton's ``apply_planar_truncation_parallel_by_collision`` over one bucket's records:
     each pair's division plane (its direction from ``_find_separators``), every one of its
-    four vertices cut to its side (``project``: pushed back across it, see ``_cut``).
+    four vertices cut to its side (or pushed back across it, see ``_cut``).
     ``pos``: the detection's positions."""
     i = buckets.ee_start[bucket] + wp.tid()
     while i < buckets.ee_start[bucket + 1]:
@@ -490,58 +475,10 @@ def truncate_listed(
                 approach_b,
                 eps,
             )
-            _cut(
-                a0,
-                pos[a0],
-                da0,
-                n,
-                d,
-                gamma,
-                eps,
-                project,
-                truncation_t_out,
-                push_out,
-                push_count_out,
-            )
-            _cut(
-                a1,
-                pos[a1],
-                da1,
-                n,
-                d,
-                gamma,
-                eps,
-                project,
-                truncation_t_out,
-                push_out,
-                push_count_out,
-            )
-            _cut(
-                b0,
-                pos[b0],
-                db0,
-                -n,
-                d,
-                gamma,
-                eps,
-                project,
-                truncation_t_out,
-                push_out,
-                push_count_out,
-            )
-            _cut(
-                b1,
-                pos[b1],
-                db1,
-                -n,
-                d,
-                gamma,
-                eps,
-                project,
-                truncation_t_out,
-                push_out,
-                push_count_out,
-            )
+            _cut(a0, pos[a0], da0, n, d, gamma, eps, cuts)
+            _cut(a1, pos[a1], da1, n, d, gamma, eps, cuts)
+            _cut(b0, pos[b0], db0, -n, d, gamma, eps, cuts)
+            _cut(b1, pos[b1], db1, -n, d, gamma, eps, cuts)
         i += workers
 
     i = buckets.vt_start[bucket] + wp.tid()
@@ -565,48 +502,10 @@ def truncate_listed(
                 approach_t,
                 eps,
             )
-            _cut(
-                v, pos[v], dv, n, d, gamma, eps, project, truncation_t_out, push_out, push_count_out
-            )
-            _cut(
-                ta,
-                pos[ta],
-                d1,
-                -n,
-                d,
-                gamma,
-                eps,
-                project,
-                truncation_t_out,
-                push_out,
-                push_count_out,
-            )
-            _cut(
-                tb,
-                pos[tb],
-                d2,
-                -n,
-                d,
-                gamma,
-                eps,
-                project,
-                truncation_t_out,
-                push_out,
-                push_count_out,
-            )
-            _cut(
-                tc,
-                pos[tc],
-                d3,
-                -n,
-                d,
-                gamma,
-                eps,
-                project,
-                truncation_t_out,
-                push_out,
-                push_count_out,
-            )
+            _cut(v, pos[v], dv, n, d, gamma, eps, cuts)
+            _cut(ta, pos[ta], d1, -n, d, gamma, eps, cuts)
+            _cut(tb, pos[tb], d2, -n, d, gamma, eps, cuts)
+            _cut(tc, pos[tc], d3, -n, d, gamma, eps, cuts)
         i += workers
 
 
@@ -757,6 +656,10 @@ class ColourContactLists:
         keeps its sliding part, where the scale alone would shorten the whole step; the scale
         that follows keeps Newton's guarantee whatever the pushes did."""
         for project in [1] * project_passes + [0]:
+            cuts = Cuts()
+            cuts.project = project
+            cuts.truncation_ts = truncation_ts
+            cuts.push, cuts.push_count = self._push, self._push_count
             wp.launch(
                 truncate_listed,
                 dim=self.workers,
@@ -771,17 +674,15 @@ class ColourContactLists:
                     self.buckets,
                     self.separators,
                     gamma,
-                    project,
+                    cuts,
                 ],
-                outputs=[truncation_ts, self._push, self._push_count],
                 device=self.device,
             )
             if floor_z is not None:
                 wp.launch(
                     truncate_at_floor,
                     dim=displacement.shape[0],
-                    inputs=[floor_z, gamma, project, pos, displacement],
-                    outputs=[truncation_ts, self._push, self._push_count],
+                    inputs=[floor_z, gamma, pos, displacement, cuts],
                     device=self.device,
                 )
             if project:
