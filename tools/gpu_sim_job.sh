@@ -23,7 +23,9 @@ bench() {  # name, extra bench arguments...
   echo "$name: rc=$?" >> $OUT/gpu.txt
 }
 bench lists --worlds $WORLDS --save-state /tmp/start_{worlds}.npz
-bench newton --worlds $WORLDS --state /tmp/start_{worlds}.npz --set cloth.self_contact_lists=false
+# (the table plane off: it runs in our truncation kernel, so Newton's own would not run)
+bench newton --worlds $WORLDS --state /tmp/start_{worlds}.npz --set cloth.self_contact_lists=false \
+  cloth.self_contact_table_plane=false
 bench own_colour --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=own_colour
 bench fast --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \

@@ -59,7 +59,8 @@ class ClothConfig:
         self_contact_lists: sort the detected pairs by colour after each detection, so that a
             colour's self-contact launches walk only its own pairs (``ugm.sim._self_contact``;
             the same forces up to float rounding); false runs Newton's kernels, which walk
-            every pair of the scene for every colour (kept for comparison).
+            every pair of the scene for every colour (kept for comparison); its truncation
+            kernel only with ``self_contact_table_plane`` off, as the table's plane is ours.
         self_contact_vertex_buffer, self_contact_edge_buffer: contacts kept per vertex
             (vertex-triangle) and per edge (edge-edge); pairs beyond them are dropped
             silently by Newton's detection, so too small lets layers pass through.
