@@ -29,6 +29,7 @@ bit for bit (the same arithmetic, and a minimum does not depend on order).
 from __future__ import annotations
 
 import warp as wp
+from newton._src.geometry.kernels import triangle_closest_point
 from newton._src.geometry.tri_mesh_collision import (
     TriMeshCollisionInfo,
     get_edge_colliding_edges_count,
@@ -37,6 +38,7 @@ from newton._src.geometry.tri_mesh_collision import (
 from newton._src.solvers.vbd.particle_vbd_kernels import (
     NUM_THREADS_PER_COLLISION_PRIMITIVE,
     evaluate_edge_edge_contact_2_vertices,
+    evaluate_self_contact_force_norm,
     evaluate_vertex_triangle_collision_force_hessian_4_vertices,
 )
 from newton._src.solvers.vbd.rigid_vbd_kernels import (
@@ -213,6 +215,27 @@ def _offset_cursors(vt_cursors: wp.array2d[int], ee_cursors: wp.array2d[int], bu
     ee_cursors[b, lane] = ee_cursors[b, lane] + buckets.ee_start[b]
 
 
+@wp.func
+def _friction_mu(mu: float, dis: float, radius: float, ke: float, load_cap: float, mass: float):
+    """Newton's friction coefficient for one contact, lowered so that the normal force its
+    friction uses is at most ``load_cap x mass`` (``load_cap`` < 0: unbounded, Newton's).
+
+    Friction is linear in ``mu x normal force``, so this equals evaluating Newton's friction with
+    the normal force capped. The cap matters inside the log barrier (distances below half the
+    contact radius), where the normal force grows as 1 / distance without bound: there a pair a
+    hundredth of a millimetre apart carried friction a thousand times its weight, which held
+    pressed cloth in place (strands that stretch rather than follow, layers pinned to the table).
+    """
+    if load_cap < 0.0 or not (0.0 < dis < radius):
+        return mu
+    dEdD, _d2 = evaluate_self_contact_force_norm(dis, radius, ke)
+    normal = -dEdD
+    cap = load_cap * mass
+    if normal > cap:
+        return mu * cap / normal
+    return mu
+
+
 @wp.kernel
 def accumulate_listed_self_contact(
     dt: float,
@@ -231,17 +254,34 @@ def accumulate_listed_self_contact(
     friction_mu: float,
     friction_epsilon: float,
     edge_edge_parallel_epsilon: float,
+    particle_mass: wp.array[float],
+    friction_load_cap: float,
     particle_forces: wp.array[wp.vec3],
     particle_hessians: wp.array[wp.mat33],
 ):
     """Newton's ``accumulate_self_contact_force_and_hessian`` over bucket ``color`` only: the
-    contact forces and Hessians on the vertices of colour ``color``."""
+    contact forces and Hessians on the vertices of colour ``color``; with ``friction_load_cap``
+    >= 0 (sim force units per unit of mass) each contact's friction uses a normal force of at
+    most that times its vertex's mass (``_friction_mu``; an edge-edge pair: the mean of the
+    first edge's two vertices)."""
     i = buckets.vt_start[color] + wp.tid()
     while i < buckets.vt_start[color + 1]:
         slot = buckets.vt_entries[i]
         v = collision_info.vertex_colliding_triangles[2 * slot]
         tri = collision_info.vertex_colliding_triangles[2 * slot + 1]
         a, b, c = tri_indices[tri, 0], tri_indices[tri, 1], tri_indices[tri, 2]
+        mu = friction_mu
+        if friction_load_cap >= 0.0:
+            closest, _bary, _feature = triangle_closest_point(pos[a], pos[b], pos[c], pos[v])
+            dis = wp.length(pos[v] - closest)
+            mu = _friction_mu(
+                friction_mu,
+                dis,
+                collision_radius,
+                soft_contact_ke,
+                friction_load_cap,
+                particle_mass[v],
+            )
         has, f_a, f_b, f_c, f_v, h_a, h_b, h_c, h_v = (
             evaluate_vertex_triangle_collision_force_hessian_4_vertices(
                 v,
@@ -252,7 +292,7 @@ def accumulate_listed_self_contact(
                 collision_radius,
                 soft_contact_ke,
                 soft_contact_kd,
-                friction_mu,
+                mu,
                 friction_epsilon,
                 dt,
             )
@@ -282,6 +322,20 @@ def accumulate_listed_self_contact(
         own_1 = particle_colors[v1] == color
         own_2 = particle_colors[v2] == color
         if own_1 or own_2:
+            mu = friction_mu
+            if friction_load_cap >= 0.0:
+                v3, v4 = edge_indices[e2, 2], edge_indices[e2, 3]
+                st = wp.closest_point_edge_edge(
+                    pos[v1], pos[v2], pos[v3], pos[v4], edge_edge_parallel_epsilon
+                )
+                mu = _friction_mu(
+                    friction_mu,
+                    st[2],
+                    collision_radius,
+                    soft_contact_ke,
+                    friction_load_cap,
+                    0.5 * (particle_mass[v1] + particle_mass[v2]),
+                )
             has, f_1, f_2, h_1, h_2 = evaluate_edge_edge_contact_2_vertices(
                 e1,
                 e2,
@@ -291,7 +345,7 @@ def accumulate_listed_self_contact(
                 collision_radius,
                 soft_contact_ke,
                 soft_contact_kd,
-                friction_mu,
+                mu,
                 friction_epsilon,
                 dt,
                 edge_edge_parallel_epsilon,

@@ -54,7 +54,10 @@ class TruncatingVBD(newton.solvers.SolverVBD):
     docstring), each truncation after ``projection_passes`` pushes of the crossing steps back
     along the planes' normals (``ColourContactLists.truncate``; 0: Newton's scale alone),
     and with ``floor_z`` (sim units) the table's plane at that height truncated against too;
-    other arguments are SolverVBD's."""
+    with ``friction_load_cap`` (sim force units per unit of mass, e.g. 3 x gravity) each
+    self-contact's friction uses a normal force of at most that times its vertex's mass
+    (``ugm.sim._self_contact._friction_mu``; needs the listed force launch); other arguments
+    are SolverVBD's."""
 
     def __init__(
         self,
@@ -64,6 +67,7 @@ class TruncatingVBD(newton.solvers.SolverVBD):
         contact_lists: bool = True,
         projection_passes: int = 0,
         floor_z: float | None = None,
+        friction_load_cap: float | None = None,
         **kwargs,
     ):
         if truncation not in TRUNCATION_SCHEDULES:
@@ -114,6 +118,12 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             and not self._particle_contact_use_gather
             and not self.integrate_with_external_rigid_solver
         )
+        if friction_load_cap is not None and not (self._listed_forces and friction_load_cap >= 0):
+            raise ValueError(
+                f"friction_load_cap={friction_load_cap!r} needs self-contact on its contact "
+                "lists (contact_lists=True, a garment scene) and a value >= 0"
+            )
+        self.friction_load_cap = -1.0 if friction_load_cap is None else friction_load_cap
 
     def _set_ring_filter(self, pipeline) -> None:
         detector = (
@@ -217,6 +227,8 @@ class TruncatingVBD(newton.solvers.SolverVBD):
                     model.soft_contact_mu,
                     self.friction_epsilon,
                     self._self_contact_edge_edge_parallel_epsilon,
+                    model.particle_mass,
+                    self.friction_load_cap,
                 ],
                 outputs=[self.particle_forces, self.particle_hessians],
                 device=self.device,

@@ -37,7 +37,7 @@ from ugm._atomic import save_npz, write_atomic
 from ugm.garments import make_garment
 from ugm.sim import metrics
 from ugm.sim.config import SimConfig
-from ugm.sim.sim import GarmentSim
+from ugm.sim.sim import GRAVITY, GarmentSim
 
 __all__ = ["add_sim_arguments", "bench", "main", "sim_arguments", "sim_config"]
 
@@ -209,7 +209,7 @@ def bench(
     start = time.perf_counter()
     if state is None:
         drop = sim.drop(height=drop_height, seed=seed, settle=False)
-        sim.step(math.ceil(math.sqrt(2.0 * drop_height / 9.81) * cfg.fps) + 2)  # fall, land
+        sim.step(math.ceil(math.sqrt(2.0 * drop_height / GRAVITY) * cfg.fps) + 2)  # fall, land
         drop_valid = sum(r.valid for r in drop)
         held_before = [np.zeros(len(g.vertices), dtype=bool) for g in garments]
     else:

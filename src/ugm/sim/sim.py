@@ -36,6 +36,7 @@ _DETECTION = {  # when in a step self-contact detection runs
     "twice": newton.solvers.SolverBase.CollisionFrequencyType.PRE_POST_INIT,
     "iterations": newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS,
 }
+GRAVITY = 9.81  # m/s^2, along -z
 _MAX_ARMS = 2
 _MAX_PATH_FRAMES = 4096  # longest gripper path of one primitive, frames
 
@@ -147,7 +148,7 @@ class GarmentSim:
         self_friction = c.friction if c.self_friction is None else c.self_friction
 
         def new_builder() -> newton.ModelBuilder:
-            builder = newton.ModelBuilder(gravity=(0.0, 0.0, -9.81 * S))
+            builder = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY * S))
             builder.default_shape_cfg.ke = c.contact_ke
             builder.default_shape_cfg.kd = c.contact_kd
             builder.default_shape_cfg.mu = c.friction**2 / self_friction if c.friction else 0.0
@@ -191,6 +192,9 @@ class GarmentSim:
             contact_lists=c.self_contact_lists,
             projection_passes=c.self_contact_projection_passes,
             floor_z=0.0 if c.self_contact_table_plane else None,
+            friction_load_cap=(
+                None if c.self_friction_load is None else c.self_friction_load * GRAVITY * S
+            ),
             iterations=cfg.iterations,
             friction_epsilon=c.friction_epsilon * S,
             particle_enable_self_contact=c.self_contact,
@@ -419,7 +423,7 @@ class GarmentSim:
         acting = self._active(active) & valid
         plans = [self._fling_plan(w, pick[w], q[w]) for w in range(self.world_count)]
         hang = max((plans[w]["hang_length"] for w in np.flatnonzero(acting)), default=0.5)
-        swing_speed = min(g.fling_speed, g.fling_froude * math.sqrt(9.81 * hang))
+        swing_speed = min(g.fling_speed, g.fling_froude * math.sqrt(GRAVITY * hang))
         lifted = np.array([p["lifted"] for p in plans])
         spread = np.array([p["spread"] for p in plans])
         slot = self._grasp(pick, q, acting)
@@ -511,7 +515,7 @@ class GarmentSim:
 
     def _fall(self, height: float) -> int:
         """Frames a garment dropped from ``height`` (m) takes to land, with margin."""
-        return math.ceil(2.0 * math.sqrt(2.0 * height / 9.81) * self.config.fps)
+        return math.ceil(2.0 * math.sqrt(2.0 * height / GRAVITY) * self.config.fps)
 
     def random_deform(self, k: int, *, seed=0, settle: bool = True) -> list[ActionResult]:
         """``k`` random one-arm pick-and-place moves per world, as in the paper's self-play:
