@@ -563,7 +563,7 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
             accumulate_listed_self_contact,
             dim=lists.workers,
             inputs=[dt, colour, lists.workers, *head, model.edge_indices, info, lists.buckets]
-            + list(common),
+            + [*common, model.particle_mass, -1.0],  # (no friction cap: Newton's)
             outputs=out[1],
         )
         for newtons, ours in zip(out[0], out[1], strict=True):
@@ -595,6 +595,97 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
     assert (ts[0].numpy() < 1).sum() > 10
     np.testing.assert_array_equal(ts[1].numpy(), ts[0].numpy())
     sim.reset()
+
+
+def test_friction_load_caps_cloth_friction_and_nothing_else(top):
+    """``cloth.self_friction_load``: with layers pressed 0.3 mm apart (inside Newton's log
+    barrier) and sliding, each particle's friction (its force with friction less its force
+    without) stays within mu x load x g x mass per contact it takes part in, while without the
+    cap it is many times that; with friction off the cap changes nothing."""
+    import warp as wp
+
+    from ugm.sim._self_contact import accumulate_listed_self_contact
+    from ugm.sim.sim import GRAVITY
+
+    sim = GarmentSim([top], config=cpu_config())
+    solver, model, lists, S = sim.solver, sim.model, sim.solver.contact_lists, sim.config.scale
+    q = top.vertices.astype(np.float64).copy()  # the right half over the left, 0.3 mm above
+    right = q[:, 0] > 0
+    q[right, 0] *= -1
+    q[right, 2] += 0.0003 + top.layer_gap
+    sim.set_positions([q])
+    state = sim._state_0
+    solver._collision_detection_penetration_free(state)
+    P, dt, load = model.particle_count, 1.0 / 300, 3.0
+    slide = np.zeros((P, 3), dtype=np.float32)
+    slide[right, 1] = 0.001 * S  # the top half slid 1 mm since the step began
+    q_prev = wp.array(state.particle_q.numpy() - slide, dtype=wp.vec3)
+    info = solver.trimesh_collision_info
+    mu = model.soft_contact_mu
+
+    def forces(mu, cap):
+        total = np.zeros((P, 3))
+        for colour in range(lists.all_bucket):
+            f, h = wp.zeros(P, dtype=wp.vec3), wp.zeros(P, dtype=wp.mat33)
+            wp.launch(
+                accumulate_listed_self_contact,
+                dim=lists.workers,
+                inputs=[
+                    dt,
+                    colour,
+                    lists.workers,
+                    q_prev,
+                    state.particle_q,
+                    model.particle_colors,
+                    model.tri_indices,
+                    model.edge_indices,
+                    info,
+                    lists.buckets,
+                    solver.particle_self_contact_margin,
+                    model.soft_contact_ke,
+                    model.soft_contact_kd,
+                    mu,
+                    solver.friction_epsilon,
+                    solver._self_contact_edge_edge_parallel_epsilon,
+                    model.particle_mass,
+                    cap,
+                ],
+                outputs=[f, h],
+            )
+            total += f.numpy()
+        return total
+
+    cap = load * GRAVITY * S
+    frictionless = forces(0.0, -1.0)
+    np.testing.assert_array_equal(forces(0.0, cap), frictionless)
+    friction = {c: np.linalg.norm(forces(mu, c) - frictionless, axis=1) for c in (-1.0, cap)}
+    # contacts per particle (a vertex, a triangle's corner or an edge's end), and the bound
+    tris, edges = model.tri_indices.numpy(), model.edge_indices.numpy()[:, 2:4]
+    count = np.zeros(P)
+    for pairs, offsets, counts, corners in (
+        (
+            info.vertex_colliding_triangles,
+            info.vertex_colliding_triangles_offsets,
+            info.vertex_colliding_triangles_count,
+            lambda p: np.column_stack([p[:, 0], tris[p[:, 1]]]),
+        ),
+        (
+            info.edge_colliding_edges,
+            info.edge_colliding_edges_offsets,
+            info.edge_colliding_edges_count,
+            lambda p: np.column_stack([edges[p[:, 0]], edges[p[:, 1]]]),
+        ),
+    ):
+        pairs, offsets, counts = pairs.numpy().reshape(-1, 2), offsets.numpy(), counts.numpy()
+        for o, c in zip(offsets[: len(counts)], counts, strict=True):
+            for pair in pairs[o : o + c]:
+                if pair[1] != -1:
+                    np.add.at(count, corners(pair[None])[0], 1)
+    bound = mu * cap * model.particle_mass.numpy().max() * count
+    assert (friction[cap] <= 1.01 * bound + 1e-6).all()
+    assert (friction[-1.0] > 10 * bound).any(), "the pressed layers should carry large friction"
+    with pytest.raises(ValueError, match="self_friction_load"):
+        cpu_config(cloth={"self_friction_load": 1.0, "self_contact_lists": False})
 
 
 def test_truncation_keeps_the_table_and_projection_keeps_the_slide(top):
