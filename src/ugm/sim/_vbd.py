@@ -118,6 +118,8 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             and not self._particle_contact_use_gather
             and not self.integrate_with_external_rigid_solver
         )
+        if not self.particle_enable_self_contact:
+            friction_load_cap = None  # no cloth-cloth contact, nothing to cap
         if friction_load_cap is not None and not (self._listed_forces and friction_load_cap >= 0):
             raise ValueError(
                 f"friction_load_cap={friction_load_cap!r} needs self-contact on its contact "

@@ -77,13 +77,14 @@ class ClothConfig:
             shape's by their geometric mean for cloth-shape contact, so the shapes get
             ``friction^2 / self_friction`` (hence ``self_friction > 0``).
         self_friction_load: the largest normal force a cloth-cloth contact's friction may use,
-            in multiples of its vertex's weight (None: unbounded, Newton's). Newton's
+            in multiples of its vertex's weight (default 3; None: unbounded, Newton's). Newton's
             self-contact force is a log barrier below half the contact margin, growing as
             1 / distance, and friction is mu times it: pairs pressed a hundredth of a
             millimetre apart held a thousand times their weight by friction, so the cloth
             next to a grasp stretched into strands rather than follow, and pressed layers
             stayed pinned to the table (docs/benchmarks.md, "Friction of the barrier").
-            The normal force itself is untouched. Needs ``self_contact_lists``.
+            The normal force itself is untouched. Needs ``self_contact_lists`` (null with
+            Newton's kernels).
         friction_epsilon: relative sliding speed below which friction (cloth-cloth, table,
             rack) is smoothed from Coulomb's constant force to a viscous one, m/s (Newton's
             IPC-style ``friction_epsilon``, whose default 1e-2 is m/s at metre scale). Far
@@ -121,7 +122,7 @@ class ClothConfig:
     contact_kd: float = 10.0
     friction: float = 0.5
     self_friction: float | None = None
-    self_friction_load: float | None = None
+    self_friction_load: float | None = 3.0
     friction_epsilon: float = 0.01
     air_drag: float = 0.0
 
@@ -260,12 +261,12 @@ class SimConfig:
                 f"{c.self_contact_projection_passes!r} must be an int >= 0"
             )
         if c.self_friction_load is not None and not (
-            c.self_friction_load >= 0 and c.self_contact_lists
+            c.self_friction_load >= 0 and (c.self_contact_lists or not c.self_contact)
         ):
             raise ValueError(
                 f"sim config cloth.self_friction_load={c.self_friction_load!r} must be >= 0 "
                 "or null, and needs cloth.self_contact_lists=true (the cap lives in the "
-                "contact lists' force launch, not in Newton's)"
+                "contact lists' force launch; set it null to run Newton's kernels)"
             )
         if not c.friction_epsilon > 0:
             raise ValueError(
