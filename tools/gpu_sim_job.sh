@@ -13,7 +13,7 @@
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
 WORLDS=${WORLDS:-1 64}
-JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_newton_friction selfplay audit} "
+JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 selfplay audit} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
@@ -23,7 +23,7 @@ bench() {  # name, extra bench arguments...
   echo "$name: rc=$?" >> $OUT/gpu.txt
 }
 bench lists --worlds $WORLDS --save-state /tmp/start_{worlds}.npz
-# (the table plane and the friction cap off: they run in our kernels, so Newton's would not)
+# (the table plane off, and no friction cap: they run in our kernels, so Newton's would not)
 bench newton --worlds $WORLDS --state /tmp/start_{worlds}.npz --set cloth.self_contact_lists=false \
   cloth.self_contact_table_plane=false cloth.self_friction_load=null
 bench own_colour --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
@@ -33,9 +33,9 @@ bench fast --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
 bench fast_once --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
   cloth.self_contact_detection=once
-bench fast_newton_friction --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+bench fast_load3 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
-  cloth.self_friction_load=null
+  cloth.self_friction_load=3
 # self-play samples/s, recycling worlds against lockstep: gpu_quick's data (52 tiny tops, the
 # light physics) and the default physics on default tops
 if [[ $JOBS == *" selfplay "* ]]; then

@@ -77,7 +77,7 @@ class ClothConfig:
             shape's by their geometric mean for cloth-shape contact, so the shapes get
             ``friction^2 / self_friction`` (hence ``self_friction > 0``).
         self_friction_load: the largest normal force a cloth-cloth contact's friction may use,
-            in multiples of its vertex's weight (default 3; None: unbounded, Newton's). Newton's
+            in multiples of its vertex's weight (None, the default: unbounded, Newton's). Newton's
             self-contact force is a log barrier below half the contact margin, growing as
             1 / distance, and friction is mu times it: pairs pressed a hundredth of a
             millimetre apart held a thousand times their weight by friction, so the cloth
@@ -122,7 +122,7 @@ class ClothConfig:
     contact_kd: float = 10.0
     friction: float = 0.5
     self_friction: float | None = None
-    self_friction_load: float | None = 3.0
+    self_friction_load: float | None = None
     friction_epsilon: float = 0.01
     air_drag: float = 0.0
 

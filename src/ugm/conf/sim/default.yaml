@@ -33,7 +33,7 @@ cloth:
   contact_kd: 10.0
   friction: 0.5        # cloth-table, cloth-rack and (unless self_friction) cloth-cloth
   self_friction: null  # cloth-cloth friction where it differs from friction
-  self_friction_load: 3.0   # cap on the normal force cloth-cloth friction uses, x the vertex weight
+  self_friction_load: null  # cap on the normal force cloth-cloth friction uses, x the vertex weight
   friction_epsilon: 0.01  # m/s: friction is viscous below this sliding speed (Newton's IPC smoothing)
   air_drag: 0.0        # 1/m: quadratic drag against each triangle's normal (0: none)
 gripper:
