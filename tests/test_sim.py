@@ -467,6 +467,36 @@ def test_rollout_animation_is_written(tmp_path, top):
     assert not np.array_equal(frames[0], frames[1])
 
 
+def detected_pairs(info, tris, edges):
+    """Per kind ("vt", "ee"), the detected records' buffer slots and their 4 vertices each."""
+
+    def detected(pairs, offsets, counts, sizes, corners_of):
+        pairs, offsets = pairs.numpy().reshape(-1, 2), offsets.numpy()
+        counts = np.minimum(counts.numpy(), sizes.numpy())
+        slots = np.concatenate(
+            [o + np.arange(c) for o, c in zip(offsets[: len(counts)], counts, strict=True)]
+        )
+        slots = slots[pairs[slots, 1] != -1]
+        return slots, corners_of(pairs[slots])
+
+    return {
+        "vt": detected(
+            info.vertex_colliding_triangles,
+            info.vertex_colliding_triangles_offsets,
+            info.vertex_colliding_triangles_count,
+            info.vertex_colliding_triangles_buffer_sizes,
+            lambda p: np.column_stack([p[:, 0], tris[p[:, 1]]]),
+        ),
+        "ee": detected(
+            info.edge_colliding_edges,
+            info.edge_colliding_edges_offsets,
+            info.edge_colliding_edges_count,
+            info.edge_colliding_edges_buffer_sizes,
+            lambda p: np.column_stack([edges[p[:, 0]], edges[p[:, 1]]]),
+        ),
+    }
+
+
 def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
     """After a detection on a folded state, each colour's bucket holds exactly the detected
     pairs with a vertex of that colour; the forces over a bucket equal Newton's kernel (which
@@ -492,30 +522,9 @@ def test_colour_contact_lists_are_newtons_pairs_forces_and_planes(two_worlds):
     info, colours = solver.trimesh_collision_info, model.particle_colors.numpy()
     tris, edges = model.tri_indices.numpy(), model.edge_indices.numpy()[:, 2:4]
 
-    def detected(pairs, offsets, counts, sizes, corners_of):  # slot -> the pair's 4 colours
-        pairs, offsets = pairs.numpy().reshape(-1, 2), offsets.numpy()
-        counts = np.minimum(counts.numpy(), sizes.numpy())
-        slots = np.concatenate(
-            [o + np.arange(c) for o, c in zip(offsets[: len(counts)], counts, strict=True)]
-        )
-        slots = slots[pairs[slots, 1] != -1]
-        return slots, colours[corners_of(pairs[slots])]
-
     kinds = {
-        "vt": detected(
-            info.vertex_colliding_triangles,
-            info.vertex_colliding_triangles_offsets,
-            info.vertex_colliding_triangles_count,
-            info.vertex_colliding_triangles_buffer_sizes,
-            lambda p: np.column_stack([p[:, 0], tris[p[:, 1]]]),
-        ),
-        "ee": detected(
-            info.edge_colliding_edges,
-            info.edge_colliding_edges_offsets,
-            info.edge_colliding_edges_count,
-            info.edge_colliding_edges_buffer_sizes,
-            lambda p: np.column_stack([edges[p[:, 0]], edges[p[:, 1]]]),
-        ),
+        kind: (slots, colours[corners])
+        for kind, (slots, corners) in detected_pairs(info, tris, edges).items()
     }
     # the GPU's sort counts each bucket on many lanes; 7 lanes here sort the same records
     laned = ColourContactLists(
@@ -662,25 +671,8 @@ def test_friction_load_caps_cloth_friction_and_nothing_else(top):
     # contacts per particle (a vertex, a triangle's corner or an edge's end), and the bound
     tris, edges = model.tri_indices.numpy(), model.edge_indices.numpy()[:, 2:4]
     count = np.zeros(P)
-    for pairs, offsets, counts, corners in (
-        (
-            info.vertex_colliding_triangles,
-            info.vertex_colliding_triangles_offsets,
-            info.vertex_colliding_triangles_count,
-            lambda p: np.column_stack([p[:, 0], tris[p[:, 1]]]),
-        ),
-        (
-            info.edge_colliding_edges,
-            info.edge_colliding_edges_offsets,
-            info.edge_colliding_edges_count,
-            lambda p: np.column_stack([edges[p[:, 0]], edges[p[:, 1]]]),
-        ),
-    ):
-        pairs, offsets, counts = pairs.numpy().reshape(-1, 2), offsets.numpy(), counts.numpy()
-        for o, c in zip(offsets[: len(counts)], counts, strict=True):
-            for pair in pairs[o : o + c]:
-                if pair[1] != -1:
-                    np.add.at(count, corners(pair[None])[0], 1)
+    for _slots, corners in detected_pairs(info, tris, edges).values():
+        np.add.at(count, corners.ravel(), 1)
     bound = mu * cap * model.particle_mass.numpy().max() * count
     assert (friction[cap] <= 1.01 * bound + 1e-6).all()
     assert (friction[-1.0] > 10 * bound).any(), "the pressed layers should carry large friction"
