@@ -180,28 +180,35 @@ def test_play_of_one_world_is_the_primitive(sim, top):
 
 def test_play_runs_each_world_at_its_own_pace(two_worlds):
     """With recycling a world starts its next move the frame its last one settled, while the
-    other world still moves; in lockstep each round waits for the slower world."""
+    other world still moves (and that world's gripper goes on along its path: the carried
+    point lands where it was placed); in lockstep each round waits for the slower world."""
     sim = two_worlds
 
     def schedule(lockstep: bool):
         sim.reset()
         lengths = {0: [0.05, 0.6], 1: [0.6, 0.05]}  # m of carry: a short and a long move each
         settled = []  # (world, frame it settled, its result)
+        carried = {}  # world -> (the carried particle, where it was placed)
 
         def next_move(w):
             if not lengths[w]:
                 return None
             q = sim.positions()[w]
-            pick = q[[int(np.argmax(q[:, 0]))]]  # the rightmost point, carried to the right
-            move = sim.pick_place_move(w, pick, pick + [lengths[w].pop(0), 0, 0], lift_height=0.03)
+            particle = int(np.argmax(q[:, 0]))  # the rightmost point, carried to the right
+            pick = q[[particle]]
+            place = pick + [lengths[w].pop(0), 0, 0]
+            carried[w] = particle, place[0, :2]
+            move = sim.pick_place_move(w, pick, place, lift_height=0.03)
             return dataclasses.replace(move, settle_frames=2)
 
+        def on_settled(w, result):
+            particle, place = carried[w]
+            landed = np.linalg.norm(sim.positions()[w][particle, :2] - place)
+            assert landed < 0.1, f"world {w}'s carried point landed {landed:.3f} m from its place"
+            settled.append((w, sim.frames_simulated - start, result))
+
         start = sim.frames_simulated
-        frames = sim.play(
-            next_move,
-            lambda w, r: settled.append((w, sim.frames_simulated - start, r)),
-            lockstep=lockstep,
-        )
+        frames = sim.play(next_move, on_settled, lockstep=lockstep)
         assert all(r.valid and r.measured["settle_frames"] <= 2 for *_, r in settled), settled
         return frames, settled
 

@@ -36,7 +36,8 @@ from ugm.garments import Garment
 
 log = logging.getLogger("ugm.data")
 
-SCHEME = 2  # how self-play draws its moves; data made under another scheme is not reused
+SCHEME = 3  # how self-play draws its moves; data made under another scheme is not reused
+# (3: a world starting a move no longer sends the other worlds' grippers back along their paths)
 
 
 @dataclass(frozen=True)

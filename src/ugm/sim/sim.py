@@ -871,8 +871,10 @@ class GarmentSim:
 
     def _load_paths(self, worlds, paths: list[np.ndarray]) -> None:
         """Gives each of ``worlds`` its gripper path ((F + 1, A, 3) positions at frame
-        boundaries, m, the world's frame) from its first frame on."""
+        boundaries, m, the world's frame) from its first frame on; the other worlds' grippers
+        go on from where they are on their paths."""
         S = self.config.scale
+        self._frame_host[:] = self._frame.numpy()  # the device advanced them frame by frame
         for w, path in zip(worlds, paths, strict=True):
             frames = len(path) - 1
             if frames > _MAX_PATH_FRAMES:
