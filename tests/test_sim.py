@@ -90,6 +90,7 @@ def test_layer_order_check_sees_layers_pass_without_self_contact(top):
     sim.drop(height=0.3, seed=3)
     order = metrics.layer_order(top, sim.positions()[0], exclude=sim.held_particles()[0])
     assert order.crossed > 0, order
+    assert metrics.self_intersections(top, sim.positions()[0]) > 0
 
 
 def test_fold_sleeve_onto_body_keeps_layers_apart(sim, top):
@@ -222,6 +223,24 @@ def test_play_runs_each_world_at_its_own_pace(two_worlds):
     first_round = max(at for _, at, _ in rounds[:2])
     assert rounds[2][1] == first_round + rounds[2][2].frames  # waited for the slower world
     assert lockstep_frames > frames
+
+
+def test_a_lowered_grasp_stops_on_the_cloth_under_it(sim, top):
+    """A top lifted by its middle and lowered to the table lands before the gripper gets
+    there; the held cloth stops on it instead of being pressed through it (before the stop:
+    150 edges through triangles after this move; with it, none)."""
+    sim.reset()
+    q = sim.positions()[0]
+    top_layer = q[:, 2] >= q[:, 2].max() - 0.01
+    middle = np.linalg.norm(q[:, :2] - q[:, :2].mean(axis=0), axis=1)
+    pick = q[[int(np.argmin(np.where(top_layer, middle, np.inf)))]][None]
+    place = pick + [0.1, 0.0, 0.0]
+    place[..., 2] = 0.0
+    [result] = sim.pick_place(pick, place, lift_height=0.4)
+    assert result.valid, result
+    q = sim.positions()[0]
+    assert metrics.self_intersections(top, q) == 0
+    assert q[:, 2].max() < 0.3  # let go of, on the heap
 
 
 def test_a_point_on_a_triangle_is_grasped_with_that_triangle(top):
@@ -748,6 +767,8 @@ def test_audit_counts_what_a_speed_up_must_not_give_away(tmp_path, capsys):
     assert row["fling_valid"] and not row["diverged"], row
     assert row["crossed_after_crumple"] == row["crossed_after_fling"] == 0, row
     assert row["crossed_after_drop"] == 0 and not row["pinned"], row
+    assert row["intersections_after_crumple"] == 0, row  # the flat state
+    assert row["intersections_after_fling"] == row["intersections_after_drop"] == 0, row
     assert row["moving_after_drop"] == (row["mean_speed_after_drop"] > 0.02), row
     assert png.stat().st_size > 0
     table = capsys.readouterr().out

@@ -16,6 +16,7 @@ from ugm.sim.metrics import (
     layer_order,
     layer_pairs,
     mask_iou,
+    self_intersections,
 )
 
 
@@ -192,6 +193,19 @@ def test_layer_order_sees_a_layer_pushed_through_the_other(garment):
     apart = garment.vertices.copy()
     apart[garment.layer == 1, 2] += 0.05
     assert layer_order(garment, apart).pairs == 0
+
+
+def test_self_intersections_count_cloth_through_cloth(garment):
+    assert self_intersections(garment, garment.vertices) == 0
+    upside_down = garment.vertices * [1, -1, -1] + [0.3, 0.0, 0.5]
+    assert self_intersections(garment, upside_down) == 0
+    # a patch of the front layer pushed 3 mm through the back layer: the edges that leave
+    # the patch pierce the back layer's triangles, which are far away in the mesh
+    q = garment.vertices.copy()
+    centre = np.flatnonzero(garment.layer == 1)[0]
+    patch = (garment.layer == 1) & (np.linalg.norm(q[:, :2] - q[centre, :2], axis=1) < 0.08)
+    q[patch, 2] = -0.003
+    assert self_intersections(garment, q) > 0
 
 
 def test_layer_order_errors(garment):

@@ -8,6 +8,9 @@ random height. Per world and round it checks what a speed-up must not give away:
 - layers in order: the front/back order of every flat-state vertex-triangle pair
   (``metrics.layer_order``, the particles a gripper held left out) after the crumple, the fling
   and the drop (``crossed_*`` of the ``checked_*`` pairs still over their triangle);
+- no cloth through cloth: the mesh's edges that pass through one of its triangles more than
+  two mesh rings away (``metrics.self_intersections``; ``intersections_*``), at the same
+  three points: the layer check sees only flat-state pairs still stacked, this sees any;
 - not pinned: a flung garment's mean height ``--fall-seconds`` after the release is at most
   ``--pinned-height`` (a crumpled tiny top at rest sits at 0.03-0.11 m), so nothing but the
   table holds it up;
@@ -119,10 +122,13 @@ def audit(
                     "moving_after_drop": dropped_speed[w] > rest_speed,
                     "crossed_after_crumple": crumpled[w][0],
                     "checked_after_crumple": crumpled[w][1],
+                    "intersections_after_crumple": crumpled[w][2],
                     "crossed_after_fling": after_fling[w][0],
                     "checked_after_fling": after_fling[w][1],
+                    "intersections_after_fling": after_fling[w][2],
                     "crossed_after_drop": after_drop[w][0],
                     "checked_after_drop": after_drop[w][1],
+                    "intersections_after_drop": after_drop[w][2],
                     "diverged": bool(sim.diverged[w]),
                 }
             )
@@ -134,17 +140,17 @@ def audit(
     return rows
 
 
-def _layers(sim: GarmentSim, garments, pairs) -> list[tuple[int, int]]:
-    """Each world's (crossed, checked) layer pairs now (held particles left out; (-1, 0):
-    diverged)."""
+def _layers(sim: GarmentSim, garments, pairs) -> list[tuple[int, int, int]]:
+    """Each world's (crossed, checked) layer pairs now (held particles left out) and its
+    self-intersections ((-1, 0, -1): diverged)."""
     held = sim.held_particles()
     out = []
     for w, (g, q) in enumerate(zip(garments, sim.positions(), strict=True)):
         if sim.diverged[w]:
-            out.append((-1, 0))
+            out.append((-1, 0, -1))
             continue
         order = metrics.layer_order(g, q, pairs=pairs[w], exclude=held[w])
-        out.append((order.crossed, order.pairs))
+        out.append((order.crossed, order.pairs, metrics.self_intersections(g, q)))
     return out
 
 
@@ -160,6 +166,9 @@ def summary(rows: list[dict]) -> list[tuple[str, int, int]]:
         ("layers crossed after the crumple", sum(r["crossed_after_crumple"] > 0 for r in rows), len(rows)),
         ("layers crossed after the fling", sum(r["crossed_after_fling"] > 0 for r in rows), len(rows)),
         ("layers crossed after the drop", sum(r["crossed_after_drop"] > 0 for r in rows), len(rows)),
+        ("cloth through cloth after the crumple", sum(r["intersections_after_crumple"] > 0 for r in rows), len(rows)),
+        ("cloth through cloth after the fling", sum(r["intersections_after_fling"] > 0 for r in rows), len(rows)),
+        ("cloth through cloth after the drop", sum(r["intersections_after_drop"] > 0 for r in rows), len(rows)),
         ("flung garment pinned in mid-air", sum(r["pinned"] for r in flung), len(flung)),
         ("still moving after the crumple settled", sum(r["moving_after_crumple"] for r in rows), len(rows)),
         ("still moving after the drop settled", sum(r["moving_after_drop"] for r in rows), len(rows)),

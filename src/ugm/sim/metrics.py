@@ -1,5 +1,6 @@
-"""Metrics on cloth states: coverage, mask IoU, keypoint distances, a hang check, and the
-front/back layer order (whether the simulator let one layer pass through the other).
+"""Metrics on cloth states: coverage, mask IoU, keypoint distances, a hang check, the
+front/back layer order (whether the simulator let one layer pass through the other) and the
+mesh's self-intersections.
 
 NumPy only. Positions are (V, 3) arrays in metres, z up, the table plane at ``table_z``.
 """
@@ -25,6 +26,7 @@ __all__ = [
     "layer_order",
     "layer_pairs",
     "mask_iou",
+    "self_intersections",
     "surface_samples",
 ]
 
@@ -455,6 +457,58 @@ def layer_order(
         checked &= ~skip[vertex] & ~skip[faces[tri]].any(axis=1)
     crossed = checked & (signed > 0)
     return LayerOrder(int(checked.sum()), int(crossed.sum()), len(vertex))
+
+
+def self_intersections(garment: Garment, positions: np.ndarray, *, rings: int = 2) -> int:
+    """How many of the garment's mesh edges pass through one of its triangles in the state
+    ``positions`` ((V, 3), m): (edge, triangle) pairs whose segment crosses the triangle,
+    counted when no vertex of the edge is within ``rings`` mesh edges of a vertex of the
+    triangle. Cloth that never passes through itself has none; pairs that close in the mesh
+    are left out, since Newton's self-contact ignores them (its topological filter, 2 rings)
+    and a coarse mesh folded sharply lets them cross without any layer passing another.
+    :func:`layer_order` sees a crossing only where a flat-state pair is still stacked; this
+    sees it anywhere."""
+    p = _check_garment_positions(positions, garment)
+    faces = np.asarray(garment.faces, dtype=np.int64)
+    edges = np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    near = _within_rings(len(p), faces, rings)
+    tri = p[faces]  # (F, 3, 3)
+    lo, hi = tri.min(axis=1), tri.max(axis=1)  # (F, 3) boxes
+    count = 0
+    for start in range(0, len(edges), 512):  # (512, F) box tests at a time
+        e = edges[start : start + 512]
+        a, b = p[e[:, 0]], p[e[:, 1]]
+        box = np.all(
+            (np.minimum(a, b)[:, None] <= hi[None]) & (np.maximum(a, b)[:, None] >= lo[None]),
+            axis=2,
+        )
+        ei, fi = np.nonzero(box)
+        hits = _segment_crosses_triangle(a[ei], b[ei], tri[fi])
+        ei, fi = ei[hits], fi[hits]
+        if len(ei) == 0:
+            continue
+        close = np.zeros(len(ei), dtype=bool)
+        for k in range(2):
+            for j in range(3):
+                close |= np.asarray(near[e[ei, k], faces[fi, j]]).ravel() > 0
+        count += int((~close).sum())
+    return count
+
+
+def _segment_crosses_triangle(a: np.ndarray, b: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(N,) whether each segment from ``a`` to ``b`` ((N, 3) each) crosses its (N, 3, 3)
+    triangle (Moller-Trumbore; a segment in the triangle's plane does not count)."""
+    d, e1, e2 = b - a, tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    h = np.cross(d, e2)
+    det = (e1 * h).sum(axis=1)
+    ok = np.abs(det) > 1e-15
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = a - tri[:, 0]
+    u = inv * (s * h).sum(axis=1)
+    qv = np.cross(s, e1)
+    v = inv * (d * qv).sum(axis=1)
+    t = inv * (e2 * qv).sum(axis=1)
+    return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
 
 
 def _within_rings(n: int, faces: np.ndarray, rings: int):

@@ -228,6 +228,8 @@ class GarmentSim:
         self._last_frame_host = np.zeros(self.world_count, dtype=np.int32)  # (W,) its last
         self._frame = wp.zeros(self.world_count, dtype=wp.int32, device=self.device)
         self._last_frame = wp.zeros(self.world_count, dtype=wp.int32, device=self.device)
+        self._driven_host = np.zeros(self.world_count, dtype=np.int64)  # (W,) frames of its path
+        self._stop_on_cloth = np.zeros(self.world_count, dtype=bool)  # (W,) see _hold_above_cloth
         # On a GPU one frame of substeps is captured once as a CUDA graph and replayed (every
         # array it touches keeps its address); with an odd substep count the state swap would
         # not line up, so such a config steps without a graph.
@@ -356,7 +358,10 @@ class GarmentSim:
         settle: bool = True,
         active=None,
     ) -> list[ActionResult]:
-        """Grasp at ``pick``, lift, carry over to ``place``, lower, release, settle.
+        """Grasp at ``pick``, lift, carry over to ``place``, lower, release, settle. The
+        lowering stops early where the carried cloth meets cloth under it (a crumpled garment
+        hanging from the grasp lands before the gripper does), as a robot's gripper stops on
+        contact, never pressing cloth through cloth.
 
         Args:
             pick, place: (W, A, 3) points in metres, A = 1 or 2 arms.
@@ -399,8 +404,9 @@ class GarmentSim:
         3. fling forward by ``fling_forward`` x the hanging length, towards the side of the
            grasp line where most of the cloth lay, so that the face that was up stays up;
         4. pull back by ``fling_back`` x the hanging length while lowering to the table, so the
-           cloth lays down ahead of the grippers, centred near where it was grasped; release,
-           settle.
+           cloth lays down ahead of the grippers, centred near where it was grasped (lowering
+           no further where the carried cloth meets the cloth laid under it, as
+           :meth:`pick_place`); release, settle.
 
         The swing (3, 4) runs at ``fling_froude`` x sqrt(g x hanging length), at most
         ``fling_speed`` (the worlds move in lockstep: the largest garment sets the speed).
@@ -632,7 +638,9 @@ class GarmentSim:
                     starting.append(w)
                 if starting:
                     self._attach(starting, [moves[w].pick for w in starting], q)
-                    self._load_paths(starting, [moves[w].path for w in starting])
+                    self._load_paths(
+                        starting, [moves[w].path for w in starting], stop_on_cloth=True
+                    )
                     phase[starting] = driving
             for w, result in finished:
                 on_settled(int(w), result)
@@ -712,8 +720,14 @@ class GarmentSim:
         length = np.array([np.ptp(g.vertices[:, 1]) for g in self.garments])
         low = rack.rod_height - drape * length
         lowered = _with_z(beyond, np.broadcast_to(low[:, None, None], pick.shape[:2] + (1,)))
+        # (lowered past the rod on purpose, the cloth over it: no stop on the cloth below)
         return self._grasp_move_release(
-            pick, [pick, above, middle, beyond, lowered], speed=None, settle=settle, active=active
+            pick,
+            [pick, above, middle, beyond, lowered],
+            speed=None,
+            settle=settle,
+            active=active,
+            stop_on_cloth=False,
         )
 
     # ----------------------------------------------------------------------- internals
@@ -819,16 +833,25 @@ class GarmentSim:
         return ""
 
     def _grasp_move_release(
-        self, pick, waypoints, *, speed, settle, extra_settle_frames: int = 0, active=None
+        self,
+        pick,
+        waypoints,
+        *,
+        speed,
+        settle,
+        extra_settle_frames: int = 0,
+        active=None,
+        stop_on_cloth: bool = True,
     ) -> list[ActionResult]:
         """Grasp at ``pick`` in the valid, active worlds, drive the grippers along
-        ``waypoints`` (a list of (W, A, 3) arrays, m), release, settle."""
+        ``waypoints`` (a list of (W, A, 3) arrays, m), release, settle. ``stop_on_cloth``: as
+        for :meth:`_load_paths`."""
         q = self.positions()
         valid, reasons = self._pick_validity(pick, q)
         acting = self._active(active) & valid
         self._grasp(pick, q, acting)
         speed = self.config.gripper.speed if speed is None else speed
-        frames = self._drive(pick, waypoints, speed, acting)
+        frames = self._drive(pick, waypoints, speed, acting, stop_on_cloth=stop_on_cloth)
         frames += self._release(settle=settle, extra_settle_frames=extra_settle_frames)
         return self._results(pick, waypoints[-1], valid, reasons, frames, active=acting)
 
@@ -869,13 +892,16 @@ class GarmentSim:
         self._grasp_slot.assign(self._slot_host)
         self._grasp_offset.assign(self._offset_host)
 
-    def _load_paths(self, worlds, paths: list[np.ndarray]) -> None:
+    def _load_paths(self, worlds, paths: list[np.ndarray], *, stop_on_cloth: bool) -> None:
         """Gives each of ``worlds`` its gripper path ((F + 1, A, 3) positions at frame
         boundaries, m, the world's frame) from its first frame on; the other worlds' grippers
-        go on from where they are on their paths."""
+        go on from where they are on their paths. ``stop_on_cloth``: the grippers stop
+        lowering where the cloth they carry meets cloth under it (:meth:`_hold_above_cloth`)."""
         S = self.config.scale
         self._frame_host[:] = self._frame.numpy()  # the device advanced them frame by frame
         for w, path in zip(worlds, paths, strict=True):
+            self._driven_host[w] = 0
+            self._stop_on_cloth[w] = stop_on_cloth
             frames = len(path) - 1
             if frames > _MAX_PATH_FRAMES:
                 raise ValueError(
@@ -888,13 +914,20 @@ class GarmentSim:
         self._frame.assign(self._frame_host)
         self._last_frame.assign(self._last_frame_host)
 
-    def _drive(self, at: np.ndarray, waypoints, speed, acting: np.ndarray) -> int:
+    def _drive(
+        self, at: np.ndarray, waypoints, speed, acting: np.ndarray, *, stop_on_cloth: bool = True
+    ) -> int:
         """Moves the grippers along straight segments between ``waypoints`` ((W, A, 3), m) at
         ``speed`` (m/s, one or one per segment), every world in lockstep; the grippers of
-        worlds not ``acting`` stay at ``at``. Returns the frames simulated."""
+        worlds not ``acting`` stay at ``at``. ``stop_on_cloth``: as for :meth:`_load_paths`.
+        Returns the frames simulated."""
         waypoints = [np.where(acting[:, None, None], p, at) for p in waypoints]
         path = _sample_path(waypoints, speed, self.config.frame_dt)  # (F + 1, W, A, 3)
-        self._load_paths(range(self.world_count), [path[:, w] for w in range(self.world_count)])
+        self._load_paths(
+            range(self.world_count),
+            [path[:, w] for w in range(self.world_count)],
+            stop_on_cloth=stop_on_cloth,
+        )
         frames = len(path) - 1
         for _ in range(frames):
             self._step_frame(driving=True)
@@ -959,8 +992,54 @@ class GarmentSim:
             self._simulate_frame(driving)
         self.frames_simulated += 1
         self._check_health()
+        if driving:
+            self._driven_host += 1
+            self._hold_above_cloth()
         for callback in self.frame_callbacks:
             callback(self)
+
+    def _hold_above_cloth(self) -> None:
+        """Grippers whose next frame lowers the cloth they carry onto other cloth stop lowering
+        there for the rest of their path: a held particle's motion is prescribed, so nothing
+        else would keep it from pressing through the cloth it meets (a robot's gripper stops
+        on contact). The carried layer stays a particle diameter (``2 x particle_radius``)
+        above the cloth under it that does not move with the gripper (at a velocity more than
+        half the gripper's own away from it): cloth hanging from the grasp moves with it and
+        never stops it. The rest of the path keeps its horizontal motion at no lower height;
+        the world's other arm stops with it, so that a two-arm grasp stays level."""
+        k, S, dt = self._driven_host, self.config.scale, self.config.frame_dt
+        moving = self._stop_on_cloth & (k <= self._last_frame_host)
+        descending = {}  # world -> (arms it uses, their lowering this frame, m, gripper velocity)
+        for w in np.flatnonzero(moving):
+            slots = self._slot_host[self._starts[w] : self._starts[w + 1]]
+            arms = np.unique(slots[slots >= 0]) - w * _MAX_ARMS
+            if len(arms) == 0:
+                continue
+            cols = w * _MAX_ARMS + arms
+            step = self._path_host[k[w] + 1, cols] - self._path_host[k[w], cols]  # (arms, 3)
+            if np.any(step[:, 2] < -1e-9):
+                last = self._path_host[k[w], cols] - self._path_host[max(k[w] - 1, 0), cols]
+                velocity = (last if k[w] > 0 else step)[0] / S / dt  # m/s, as the cloth saw it
+                descending[int(w)] = arms, -step[:, 2] / S, velocity
+        if not descending:
+            return
+        q, qd, r = self.positions(), self.velocities(), self.config.cloth.particle_radius
+        changed = False
+        for w, (arms, lowering, velocity) in descending.items():
+            held = self._slot_host[self._starts[w] : self._starts[w + 1]] >= 0
+            apart = np.linalg.norm(qd[w] - velocity, axis=1)
+            other = apart > 0.5 * max(float(np.linalg.norm(velocity)), 0.05)  # (V,) not carried
+            room = _room_below(q[w], self.garments[w].faces, held, other) - 2 * r
+            room = max(room, 0.0)  # m the carried cloth may still be lowered
+            if np.all(lowering <= room):
+                continue
+            cols = w * _MAX_ARMS + arms
+            floor = self._path_host[k[w], cols, 2] - room * S  # (arms,) sim units
+            rows = self._path_host[k[w] + 1 :, cols, 2]
+            self._path_host[k[w] + 1 :, cols, 2] = np.maximum(rows, floor)
+            changed = True
+        if changed:
+            self._path.assign(self._path_host.reshape(_MAX_PATH_FRAMES + 1, -1))
 
     def _simulate_frame(self, driving: bool) -> None:
         cfg = self.config
@@ -1102,6 +1181,40 @@ def _sample_path(waypoints: list[np.ndarray], speed, frame_dt: float) -> np.ndar
         t = np.linspace(0.0, 1.0, n + 1)[1:, None, None, None]
         out.append(a[None] + t * (b - a)[None])
     return np.concatenate(out)
+
+
+def _room_below(q: np.ndarray, faces: np.ndarray, held: np.ndarray, resting: np.ndarray) -> float:
+    """How far, m, the held particles of one world can be lowered before they touch the
+    ``resting`` cloth under them (the cloth that does not move with them): the least
+    vertical distance from a held particle down to a triangle of resting particles, or from
+    a held triangle down to a resting particle. ``q``: (V, 3) positions, m; ``held``,
+    ``resting``: (V,) bool. ``inf`` where nothing rests under them."""
+    held_ids, resting_ids = np.flatnonzero(held), np.flatnonzero(resting & ~held)
+    room = np.inf
+    on = faces[(resting & ~held)[faces].all(axis=1)]
+    if len(held_ids) and len(on):  # a held particle over resting cloth
+        depth = q[held_ids, 2][:, None] - _under(q[held_ids, :2], q[on])
+        room = min(room, float(depth[np.isfinite(depth) & (depth > 0)].min(initial=np.inf)))
+    held_tris = faces[held[faces].all(axis=1)]
+    if len(held_tris) and len(resting_ids):  # resting cloth under a held triangle
+        depth = _under(q[resting_ids, :2], q[held_tris]) - q[resting_ids, 2][:, None]
+        room = min(room, float(depth[np.isfinite(depth) & (depth > 0)].min(initial=np.inf)))
+    return room
+
+
+def _under(xy: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(n, T) height of each (T, 3, 3) triangle where each of the (n, 2) points ``xy`` lies
+    over or under it in the vertical; nan where the point is outside its outline."""
+    a, ab, ac = tri[:, 0, :2], tri[:, 1, :2] - tri[:, 0, :2], tri[:, 2, :2] - tri[:, 0, :2]
+    area = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]  # (T,) twice the signed area
+    d = xy[:, None, :] - a[None]  # (n, T, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = (d[..., 0] * ac[:, 1] - d[..., 1] * ac[:, 0]) / area
+        v = (ab[:, 0] * d[..., 1] - ab[:, 1] * d[..., 0]) / area
+    inside = (u >= 0) & (v >= 0) & (u + v <= 1) & (np.abs(area) > 1e-12)
+    z = tri[None, :, 0, 2] + u * (tri[None, :, 1, 2] - tri[None, :, 0, 2])
+    z = z + v * (tri[None, :, 2, 2] - tri[None, :, 0, 2])
+    return np.where(inside, z, np.nan)
 
 
 def _distance_to_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
