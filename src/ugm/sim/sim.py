@@ -898,7 +898,9 @@ class GarmentSim:
         go on from where they are on their paths. ``stop_on_cloth``: the grippers stop
         lowering where the cloth they carry meets cloth under it (:meth:`_hold_above_cloth`)."""
         S = self.config.scale
-        self._frame_host[:] = self._frame.numpy()  # the device advanced them frame by frame
+        # where the others are: the device advances a path's frame once a driving frame, to
+        # its last (so the host need not read it back)
+        np.minimum(self._driven_host, self._last_frame_host, out=self._frame_host, casting="unsafe")
         for w, path in zip(worlds, paths, strict=True):
             self._driven_host[w] = 0
             self._stop_on_cloth[w] = stop_on_cloth
@@ -1189,9 +1191,10 @@ def _room_below(q: np.ndarray, faces: np.ndarray, held: np.ndarray, resting: np.
     vertical distance from a held particle down to a triangle of resting particles, or from
     a held triangle down to a resting particle. ``q``: (V, 3) positions, m; ``held``,
     ``resting``: (V,) bool. ``inf`` where nothing rests under them."""
-    held_ids, resting_ids = np.flatnonzero(held), np.flatnonzero(resting & ~held)
+    resting = resting & ~held
+    held_ids, resting_ids = np.flatnonzero(held), np.flatnonzero(resting)
     room = np.inf
-    on = faces[(resting & ~held)[faces].all(axis=1)]
+    on = faces[resting[faces].all(axis=1)]
     if len(held_ids) and len(on):  # a held particle over resting cloth
         depth = q[held_ids, 2][:, None] - _under(q[held_ids, :2], q[on])
         room = min(room, float(depth[np.isfinite(depth) & (depth > 0)].min(initial=np.inf)))
