@@ -164,7 +164,7 @@ def test_footprint_iou_ignores_pose_but_not_shape():
         metrics.footprint_iou(q[:10], q, g.faces)
 
 
-def test_unfold_flings_the_best_scored_pair_and_the_widest_of_a_tie():
+def test_unfold_flings_the_best_scored_pair_and_breaks_ties_by_preference():
     from types import SimpleNamespace
 
     from ugm.tasks import flat_xy
@@ -173,9 +173,13 @@ def test_unfold_flings_the_best_scored_pair_and_the_widest_of_a_tie():
     g = make_garment("tops", seed=3, resolution="tiny", sleeve_length=0.5)
     episodes = SimpleNamespace(garments=[g, g], world_count=2, category="tops")
     width = [np.linalg.norm(flat_xy(a, g) - flat_xy(b, g)) for _, a, b in PAIRS["tops"]]
-    unfold = load_task("unfold")
     tied = np.zeros((2, 8))  # the oracle's: every point found within an edge
+    # the default: the bottom corners, then the sleeve middles
+    default = load_task("unfold")
+    assert default.prefer == ("bottom_corners", "sleeve_middles")
+    assert default.choose_pairs(episodes, tied).tolist() == [2, 2]
     tied[1, 2:4] = -0.01  # world 1: the sleeve ends not quite found
+    unfold = default.configure(prefer=[])  # no preference: the widest tied pair
     best = unfold.choose_pairs(episodes, tied)
     assert best[0] == int(np.argmax(width)) and PAIRS["tops"][best[0]][0] == "sleeve_ends"
     assert best[1] == int(np.argmax(np.where(np.arange(4) == 1, -1.0, width)))
@@ -189,7 +193,14 @@ def test_unfold_flings_the_best_scored_pair_and_the_widest_of_a_tie():
     tied[1, 4] = -0.01  # world 1: the bottom corners not quite found either
     both = unfold.configure(prefer=["bottom_corners", "sleeve_middles"])
     assert both.choose_pairs(episodes, tied).tolist() == [2, 3]
-    with pytest.raises(ValueError, match=r"\['hems'\] are not tops grasp pairs; valid are"):
+    # another category's pair is skipped (trousers have no bottom corners); no pair's is refused
+    trousers = make_garment("trousers", seed=3, resolution="tiny")
+    legs = SimpleNamespace(garments=[trousers], world_count=1, category="trousers")
+    legs_width = [
+        np.linalg.norm(flat_xy(a, trousers) - flat_xy(b, trousers)) for _, a, b in PAIRS["trousers"]
+    ]
+    assert default.choose_pairs(legs, np.zeros((1, 8))).tolist() == [int(np.argmax(legs_width))]
+    with pytest.raises(ValueError, match=r"\['hems'\] are not grasp pairs of any category"):
         unfold.configure(prefer=["hems"]).choose_pairs(episodes, tied)
 
 

@@ -1,9 +1,11 @@
 """``unfold``: fling the garment flat with two arms (paper Section 5).
 
 Four candidate grasp pairs per category; the pair whose two points the policy scores best
-(mean score) is flung; of those tied, the first of ``prefer``, else the widest. At most
-``max_flings`` flings, stopping early once the normalised coverage exceeds ``stop_coverage``;
-success when the final normalised coverage exceeds ``success_coverage``.
+(mean score) is flung; of those tied, the first of ``prefer`` (by default the bottom corners,
+then the sleeve middles: the pairs whose flings spread tops, measured in docs/benchmarks.md),
+else the widest. At most ``max_flings`` flings, stopping early once the normalised coverage
+exceeds ``stop_coverage``; success when the final normalised coverage exceeds
+``success_coverage``.
 """
 
 from __future__ import annotations
@@ -48,14 +50,15 @@ class Unfold(Task):
         success_coverage: success when the final normalised coverage exceeds this.
         tie_tolerance: pairs whose mean scores are this close to the best count as tied.
         prefer: pair names (``PAIRS``) flung first among tied pairs, in this order; tied pairs
-            not named go by width (the widest first). Empty: the widest of the tie.
+            not named go by width (the widest first). Names of another category's pairs are
+            skipped (trousers have no bottom corners). Empty: the widest of the tie.
     """
 
     max_flings: int = 3
     stop_coverage: float = 0.8
     success_coverage: float = 0.85
     tie_tolerance: float = 1e-6
-    prefer: tuple[str, ...] = ()
+    prefer: tuple[str, ...] = ("bottom_corners", "sleeve_middles")
 
     summary_metrics: ClassVar[dict[str, str]] = {
         "mean_coverage": "coverage",
@@ -111,16 +114,17 @@ class Unfold(Task):
     def choose_pairs(self, episodes: Episodes, scores) -> np.ndarray:
         """(W,) index into the category's pairs of the pair each world flings: the best mean
         score; among pairs within ``tie_tolerance`` of it, the first of ``prefer`` tied, else
-        the widest (the pair whose keypoints lie farthest apart on the flat garment, the
-        stretch a fling needs). A learned policy's scores rarely tie; the oracle's do (every
-        point found within an edge scores 0), and then this is its choice."""
+        the widest (the pair whose keypoints lie farthest apart on the flat garment). A learned
+        policy's scores rarely tie; the oracle's do (every point found within an edge scores
+        0), and then this is its choice."""
         pairs = PAIRS[episodes.category]
         names = [name for name, _, _ in pairs]
-        unknown = [name for name in self.prefer if name not in names]
+        known = {name for category_pairs in PAIRS.values() for name, _, _ in category_pairs}
+        unknown = [name for name in self.prefer if name not in known]
         if unknown:
             raise ValueError(
-                f"unfold prefer: {unknown} are not {episodes.category} grasp pairs; "
-                f"valid are {names}"
+                f"unfold prefer: {unknown} are not grasp pairs of any category; "
+                f"{episodes.category}'s are {names}"
             )
         # rank of each pair: the preferred ones first, in their order
         rank = np.array([-self.prefer.index(n) if n in self.prefer else -np.inf for n in names])
