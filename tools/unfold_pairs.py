@@ -7,7 +7,7 @@ flings did rather than by the few episodes' success.
     .venv/bin/python tools/unfold_pairs.py outputs/evaluate/unfold/tops-tiny/oracle-RAND-full-seed0-val
 
 Prints a Markdown table: pair, flings, mean coverage before -> after, mean gain, flings that
-gained, flings that ended above the task's success bar (0.85)."""
+gained, flings that ended above their run's success bar (``task.params.success_coverage``)."""
 
 import json
 import sys
@@ -16,21 +16,27 @@ from pathlib import Path
 
 import numpy as np
 
-SUCCESS_COVERAGE = 0.85  # task/unfold.yaml's success_coverage
+from ugm_tasks.unfold import UNFOLD
 
 
-def flings(run_dir: Path) -> list[tuple[str, float, float]]:
-    """(pair, coverage before, coverage after) of every fling in the run's episodes."""
+def flings(run_dir: Path) -> list[tuple[str, float, float, float]]:
+    """(pair, coverage before, coverage after, the run's success bar) of every fling in the
+    run's episodes (a run still being written: its unfinished last line is left out)."""
     path = run_dir / "episodes.jsonl"
     if not path.is_file():
         raise SystemExit(f"unfold_pairs: {run_dir} has no episodes.jsonl (not an ugm-evaluate run)")
+    config = run_dir / "evaluation.json"
+    params = json.loads(config.read_text())["task_params"]["params"] if config.is_file() else {}
+    bar = params.get("success_coverage", UNFOLD.success_coverage)
     out = []
-    for line in path.read_text().splitlines():
+    for line in path.read_text().splitlines(keepends=True):
+        if not line.endswith("\n"):
+            continue
         info = json.loads(line).get("info", {})
         if "pairs" not in info:
             continue  # a failed episode or one that needed no fling
         coverage = [info["initial_coverage"], *info["coverages"]]
-        out += [(p, coverage[k], coverage[k + 1]) for k, p in enumerate(info["pairs"])]
+        out += [(p, coverage[k], coverage[k + 1], bar) for k, p in enumerate(info["pairs"])]
     return out
 
 
@@ -39,16 +45,17 @@ def main(argv: list[str]) -> None:
         raise SystemExit(__doc__)
     by_pair = defaultdict(list)
     for run_dir in argv:
-        for pair, before, after in flings(Path(run_dir)):
-            by_pair[pair].append((before, after))
-    print("| pair | flings | mean coverage before -> after | mean gain | gained | above 0.85 |")
+        for pair, *fling in flings(Path(run_dir)):
+            by_pair[pair].append(fling)
+    print("| pair | flings | mean coverage before -> after | mean gain | gained | above the bar |")
     print("| --- | ---: | --- | ---: | ---: | ---: |")
-    rows = {pair: np.array(v) for pair, v in by_pair.items()}  # (flings, 2)
-    for pair, v in sorted(rows.items(), key=lambda kv: -(kv[1][:, 1] - kv[1][:, 0]).mean()):
-        gain = v[:, 1] - v[:, 0]
+    rows = {pair: np.array(v) for pair, v in by_pair.items()}  # (flings, 3): before, after, bar
+    gains = {pair: v[:, 1] - v[:, 0] for pair, v in rows.items()}
+    for pair in sorted(rows, key=lambda pair: -gains[pair].mean()):
+        v, gain = rows[pair], gains[pair]
         print(
             f"| {pair} | {len(v)} | {v[:, 0].mean():.3f} -> {v[:, 1].mean():.3f} | "
-            f"{gain.mean():+.3f} | {(gain > 0).sum()} | {(v[:, 1] > SUCCESS_COVERAGE).sum()} |"
+            f"{gain.mean():+.3f} | {(gain > 0).sum()} | {(v[:, 1] > v[:, 2]).sum()} |"
         )
 
 
