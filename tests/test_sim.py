@@ -348,6 +348,8 @@ def test_config_errors():
         SimConfig.from_dict({"cloth": {"friction": 0.5, "self_friction": 0.0}})
     with pytest.raises(ValueError, match=r"friction_epsilon=0 must be > 0"):
         SimConfig.from_dict({"cloth": {"friction_epsilon": 0}})
+    with pytest.raises(ValueError, match=r"gripper.fling_lift_tries=1.5 must be an int >= 0"):
+        SimConfig.from_dict({"gripper": {"fling_lift_tries": 1.5}})
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()

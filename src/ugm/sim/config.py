@@ -148,6 +148,8 @@ class GripperConfig:
         fling_froude: the swing speed for a garment hanging ``L`` below the grippers is
             ``fling_froude x sqrt(g L)`` (a pendulum's speed scale), at most ``fling_speed``.
         fling_clearance: a fling lifts the garment's lowest point this far above the table, m.
+        fling_lift_tries: how many times a fling lifts on (by the shortfall) while the
+            garment's lowest point is below ``fling_clearance`` once stretched.
         fling_max_height: the grippers' highest point in a fling, m.
         fling_stretch: a fling stretches the grasped points this fraction of their flat
             distance apart.
@@ -165,6 +167,7 @@ class GripperConfig:
     fling_speed: float = 1.6
     fling_froude: float = 0.6
     fling_clearance: float = 0.1
+    fling_lift_tries: int = 1
     fling_max_height: float = 1.3
     fling_stretch: float = 0.9
     fling_max_width: float = 1.4
@@ -259,6 +262,13 @@ class SimConfig:
             raise ValueError(
                 "sim config cloth.self_contact_projection_passes="
                 f"{c.self_contact_projection_passes!r} must be an int >= 0"
+            )
+        lift_tries = self.gripper.fling_lift_tries
+        if not (
+            isinstance(lift_tries, int) and not isinstance(lift_tries, bool) and lift_tries >= 0
+        ):
+            raise ValueError(
+                f"sim config gripper.fling_lift_tries={lift_tries!r} must be an int >= 0"
             )
         if c.self_friction_load is not None and not (
             c.self_friction_load >= 0 and (c.self_contact_lists or not c.self_contact)

@@ -400,7 +400,8 @@ class GarmentSim:
         2. stretch it taut: the grippers move apart to ``fling_stretch`` x the grasped points'
            flat distance (at most ``fling_max_width``), then hold; if the garment's lowest
            point is still below ``fling_clearance`` (a crumpled garment hangs longer than it
-           lies flat), lift on by the difference, at most to ``fling_max_height``;
+           lies flat), lift on by the difference, at most ``fling_lift_tries`` times and to
+           ``fling_max_height``;
         3. fling forward by ``fling_forward`` x the hanging length, towards the side of the
            grasp line where most of the cloth lay, so that the face that was up stays up;
         4. pull back by ``fling_back`` x the hanging length while lowering to the table, so the
@@ -434,17 +435,21 @@ class GarmentSim:
         spread = np.array([p["spread"] for p in plans])
         slot = self._grasp(pick, q, acting)
         frames = self._drive(pick, [pick, lifted, spread, spread], g.speed, acting)
-        # still on the table (a crumpled garment hangs longer than it lies): lift on, up to
-        # the highest the grippers go
+        # still on the table (a crumpled garment hangs longer than it lies, and cloth resting
+        # on the table rises only as far as the grippers do): lift on, up to the highest the
+        # grippers go
         lowest = self._lowest_free(slot)
         raised = spread.copy()
-        raised[..., 2] = np.minimum(
-            spread[..., 2] + np.maximum(g.fling_clearance - lowest, 0.0)[:, None],
-            g.fling_max_height,
-        )
-        if np.any(acting & (raised[:, 0, 2] > spread[:, 0, 2] + 1e-3)):
-            frames += self._drive(spread, [spread, raised, raised], g.speed, acting)
-            lowest = self._lowest_free(slot)
+        for _ in range(g.fling_lift_tries):
+            higher = raised.copy()
+            higher[..., 2] = np.minimum(
+                raised[..., 2] + np.maximum(g.fling_clearance - lowest, 0.0)[:, None],
+                g.fling_max_height,
+            )
+            if not np.any(acting & (higher[:, 0, 2] > raised[:, 0, 2] + 1e-3)):
+                break
+            frames += self._drive(raised, [raised, higher, higher], g.speed, acting)
+            raised, lowest = higher, self._lowest_free(slot)
         for w in np.flatnonzero(acting):
             plans[w]["lowest_point"] = float(lowest[w])
             plans[w]["lift_height"] = float(raised[w, 0, 2])

@@ -45,6 +45,7 @@ gripper:
   fling_speed: 1.6     # m/s, a fling's top swing speed
   fling_froude: 0.6    # swing speed = fling_froude x sqrt(g x hanging length), at most fling_speed
   fling_clearance: 0.1 # m, the hanging garment's lowest point above the table
+  fling_lift_tries: 1  # lifts on (by the shortfall) while the lowest point is below it
   fling_max_height: 1.3
   fling_stretch: 0.9   # grippers apart by this x the grasped points' flat distance
   fling_max_width: 1.4
