@@ -3,8 +3,8 @@ each flung once by a keypoint pair from a flat or a RAND state; prints coverage 
 
     .venv/bin/python tools/fling_table.py START PAIR [KEY=VALUE ...]
     .venv/bin/python tools/fling_table.py rand hem_corner gripper.fling_max_height=1.8
-START: flat, or rand (``random_deform(3, seed=0)``, each world its own moves; the same state for every PAIR
-under the same physics); PAIR: a keypoint name without left_/right_ (hem_corner,
+START: flat, or rand (``random_deform(3, seed=0)``, each world its own moves; the same state
+for every PAIR under the same physics); PAIR: a keypoint name without left_/right_ (hem_corner,
 sleeve_middle, sleeve_end, shoulder); KEY=VALUE: sim overrides. Env: SEEDS (garment seeds,
 default the val tops 1000000-1000003), GIF=DIR (a rollout GIF per top)."""
 

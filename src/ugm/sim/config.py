@@ -255,21 +255,8 @@ class SimConfig:
                 "cloth's and the table's friction by their geometric mean, so a frictionless "
                 "cloth would make the table frictionless too)"
             )
-        if not (
-            isinstance(c.self_contact_projection_passes, int)
-            and c.self_contact_projection_passes >= 0
-        ):
-            raise ValueError(
-                "sim config cloth.self_contact_projection_passes="
-                f"{c.self_contact_projection_passes!r} must be an int >= 0"
-            )
-        lift_tries = self.gripper.fling_lift_tries
-        if not (
-            isinstance(lift_tries, int) and not isinstance(lift_tries, bool) and lift_tries >= 0
-        ):
-            raise ValueError(
-                f"sim config gripper.fling_lift_tries={lift_tries!r} must be an int >= 0"
-            )
+        _check_count("cloth.self_contact_projection_passes", c.self_contact_projection_passes, 0)
+        _check_count("gripper.fling_lift_tries", self.gripper.fling_lift_tries, 0)
         if c.self_friction_load is not None and not (
             c.self_friction_load >= 0 and (c.self_contact_lists or not c.self_contact)
         ):
@@ -293,9 +280,7 @@ class SimConfig:
             "self_contact_vertex_buffer",
             "self_contact_edge_buffer",
         ):
-            value = getattr(c, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-                raise ValueError(f"sim config cloth.{name}={value!r} must be an int >= 1")
+            _check_count(f"cloth.{name}", getattr(c, name), 1)
         for name in (
             "self_contact",
             "self_contact_lists",
@@ -346,3 +331,9 @@ def _build(cls, values: dict[str, Any], where: str):
     if unknown:
         raise ValueError(f"unknown {where} setting(s) {unknown}: valid are {sorted(names)}")
     return cls(**values)
+
+
+def _check_count(name: str, value, low: int) -> None:
+    """Refuses a setting that must be a whole number (not a bool) of at least ``low``."""
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
+        raise ValueError(f"sim config {name}={value!r} must be an int >= {low}")
