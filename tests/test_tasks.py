@@ -238,6 +238,44 @@ def test_sim_worlds_act_alone_and_restore_states():
         sim.pick_place(pick, pick, active=[1, 0])
 
 
+def test_flat_episodes_lay_the_garment_down_each_at_its_own_pose():
+    """FLAT: the rest state turned about the vertical and shifted, drawn from the episode's
+    seed, so that episodes of one garment are not one state repeated; with both 0 it is the
+    rest state itself."""
+    from ugm.tasks import Episodes, InitialOptions, make_initial_states
+
+    g = make_garment("tops", seed=1, resolution=0.09)
+    from test_sim import cpu_config
+
+    sim = GarmentSim([g, g, g], config=cpu_config())
+    rest = sim.positions()[0]
+    episodes = Episodes(sim, category="tops", seeds=[11, 12, 11], observe_points=500)
+    make_initial_states(episodes, "FLAT", options=InitialOptions(flat_yaw_deg=10, flat_shift=0.05))
+    q = sim.positions()
+    assert not np.allclose(q[0], q[1], atol=1e-3)  # two seeds, two poses
+    assert np.allclose(q[0], q[2], atol=1e-5)  # one seed, one pose
+    for p in q:  # a turn and a shift in the table plane, no more
+        assert np.allclose(p[:, 2], rest[:, 2], atol=1e-5)
+        edges = g.faces[:, :2]
+        assert np.allclose(
+            np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1),
+            np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1),
+            atol=1e-5,
+        )
+        moved = np.linalg.norm(p[:, :2].mean(axis=0) - rest[:, :2].mean(axis=0))
+        assert moved <= 0.05 + 1e-6
+        a = p[:, :2] - p[:, :2].mean(axis=0)
+        b = rest[:, :2] - rest[:, :2].mean(axis=0)
+        yaw = np.degrees(np.arctan2(np.cross(b, a).sum(), (a * b).sum()))
+        assert abs(yaw) <= 10.0 + 1e-3
+    make_initial_states(episodes, "FLAT", options=InitialOptions(flat_yaw_deg=0, flat_shift=0))
+    assert all(np.allclose(p, rest, atol=1e-5) for p in sim.positions())
+    with pytest.raises(ValueError, match="flat_yaw_deg"):
+        InitialOptions(flat_yaw_deg=-1)
+    with pytest.raises(ValueError, match="flat_shift"):
+        InitialOptions(flat_shift=2.0)
+
+
 def test_demo_is_recorded_from_ground_truth_and_round_trips(tmp_path):
     cfg = compose_cfg("demo", "task=fold", "strategy=left-right", f"paths.root_dir={tmp_path}")
     path = record(cfg)

@@ -3,7 +3,10 @@ the very same states.
 
 Kinds:
 
-- ``FLAT``: the garment laid flat.
+- ``FLAT``: the garment laid flat, turned about the vertical by a seeded angle of up to
+  ``flat_yaw_deg`` and shifted by up to ``flat_shift``: laid down again for each episode, as a
+  robot's trials are (with both 0 every episode of a garment would be the very same state,
+  and a deterministic simulator would repeat its outcome).
 - ``RAND``: ``rand_moves`` random one-arm pick-and-place moves from flat.
 - ``DROP``: lifted by a random point to ``drop_height`` and dropped.
 - ``FLING``: a ``RAND`` state, then the ``unfold`` task with the oracle policy (at most
@@ -39,11 +42,17 @@ class InitialOptions:
         rand_moves: random pick-and-place moves of ``RAND`` (and before ``FLING``).
         drop_height: how high ``DROP`` lifts the garment, m.
         fling_steps: at most this many oracle flings for ``FLING``.
+        flat_yaw_deg: ``FLAT`` turns the garment about the vertical through its centre by an
+            angle drawn uniformly from +-this, degrees.
+        flat_shift: ``FLAT`` shifts the garment on the table by up to this, m (uniform over
+            the disc).
     """
 
     rand_moves: int = 3
     drop_height: float = 1.5
     fling_steps: int = 1
+    flat_yaw_deg: float = 10.0
+    flat_shift: float = 0.05
 
     def __post_init__(self) -> None:
         if not (isinstance(self.rand_moves, int) and self.rand_moves >= 1):
@@ -52,6 +61,12 @@ class InitialOptions:
             raise ValueError(f"initial drop_height must be > 0 m, got {self.drop_height!r}")
         if not (isinstance(self.fling_steps, int) and self.fling_steps >= 1):
             raise ValueError(f"initial fling_steps must be an int >= 1, got {self.fling_steps!r}")
+        if not 0.0 <= self.flat_yaw_deg <= 180.0:
+            raise ValueError(
+                f"initial flat_yaw_deg must be in [0, 180] degrees, got {self.flat_yaw_deg!r}"
+            )
+        if not 0.0 <= self.flat_shift <= 1.0:
+            raise ValueError(f"initial flat_shift must be in [0, 1] m, got {self.flat_shift!r}")
 
 
 def garment_key(garment) -> str:
@@ -83,6 +98,12 @@ def make_initial_states(
     sim = episodes.sim
     sim.reset()
     if kind == "FLAT":
+        sim.set_positions(
+            [
+                _laid_flat(q, seed, options)
+                for q, seed in zip(sim.positions(), episodes.seeds, strict=True)
+            ]
+        )
         return
     relevant = {
         "RAND": {"rand_moves": options.rand_moves},
@@ -112,6 +133,25 @@ def make_initial_states(
     for w, (_, reason) in enumerate(cached):
         if reason:
             episodes.fail(w, f"initial state {kind}: {reason}")
+
+
+def _laid_flat(rest: np.ndarray, seed: int, options: InitialOptions) -> np.ndarray:
+    """The flat garment ``rest`` ((V, 3), m) turned about the vertical through its centre and
+    shifted on the table, both drawn from ``seed`` (``InitialOptions.flat_yaw_deg``,
+    ``flat_shift``)."""
+    rng = np.random.default_rng([seed, _FLAT_STREAM])
+    yaw = np.deg2rad(rng.uniform(-options.flat_yaw_deg, options.flat_yaw_deg))
+    shift = options.flat_shift * np.sqrt(rng.uniform())  # uniform over the disc
+    heading = rng.uniform(0.0, 2.0 * np.pi)
+    c, s = np.cos(yaw), np.sin(yaw)
+    centre = rest[:, :2].mean(axis=0)
+    out = rest.copy()
+    out[:, :2] = (rest[:, :2] - centre) @ np.array([[c, s], [-s, c]]) + centre
+    out[:, :2] += shift * np.array([np.cos(heading), np.sin(heading)])
+    return out
+
+
+_FLAT_STREAM = 0x464C4154  # "FLAT": the placement's own stream of an episode's seed
 
 
 def _make(episodes: Episodes, kind: str, options: InitialOptions) -> list[str]:
