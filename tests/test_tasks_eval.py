@@ -135,6 +135,8 @@ def test_fold_runs_with_oracle_and_random(root):
             "task=fold",
             "strategy=left-right",
             "init=FLAT",
+            "initial.flat_yaw_deg=0",  # laid at rest as the target fold is, so that the
+            "initial.flat_shift=0",  # oracle's fold must be the very same one
             f"policy={policy}",
             "episodes=1",
             "worlds=1",
