@@ -98,6 +98,9 @@ def make_initial_states(
     sim = episodes.sim
     sim.reset()
     if kind == "FLAT":
+        if options.flat_yaw_deg == 0 and options.flat_shift == 0:
+            return  # the rest state itself, bit for bit: turning it by 0 about its centre
+            # moves it by float rounding (2e-8 m), and a fold's outcome turns on that
         sim.set_positions(
             [
                 _laid_flat(q, seed, options)
