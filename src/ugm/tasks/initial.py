@@ -32,6 +32,7 @@ from ugm.tasks.task import Episodes
 __all__ = ["INIT_KINDS", "InitialOptions", "garment_key", "make_initial_states", "sim_key"]
 
 INIT_KINDS = ("FLAT", "RAND", "DROP", "FLING")
+_FLAT_STREAM = 0x464C4154  # "FLAT": the FLAT placement's own stream of an episode's seed
 
 
 @dataclass(frozen=True)
@@ -152,9 +153,6 @@ def _laid_flat(rest: np.ndarray, seed: int, options: InitialOptions) -> np.ndarr
     out[:, :2] = (rest[:, :2] - centre) @ np.array([[c, s], [-s, c]]) + centre
     out[:, :2] += shift * np.array([np.cos(heading), np.sin(heading)])
     return out
-
-
-_FLAT_STREAM = 0x464C4154  # "FLAT": the placement's own stream of an episode's seed
 
 
 def _make(episodes: Episodes, kind: str, options: InitialOptions) -> list[str]:
