@@ -174,9 +174,9 @@ def test_unfold_flings_the_best_scored_pair_and_breaks_ties_by_preference():
     episodes = SimpleNamespace(garments=[g, g], world_count=2, category="tops")
     width = [np.linalg.norm(flat_xy(a, g) - flat_xy(b, g)) for _, a, b in PAIRS["tops"]]
     tied = np.zeros((2, 8))  # the oracle's: every point found within an edge
-    # the default: the bottom corners, then the sleeve middles
+    # the default: the bottom corners, then the sleeve middles (then the trousers' waist corners)
     default = load_task("unfold")
-    assert default.prefer == ("bottom_corners", "sleeve_middles")
+    assert default.prefer == ("bottom_corners", "sleeve_middles", "waist_corners")
     assert default.choose_pairs(episodes, tied).tolist() == [2, 2]
     tied[1, 2:4] = -0.01  # world 1: the sleeve ends not quite found
     unfold = default.configure(prefer=[])  # no preference: the widest tied pair
@@ -199,7 +199,10 @@ def test_unfold_flings_the_best_scored_pair_and_breaks_ties_by_preference():
     legs_width = [
         np.linalg.norm(flat_xy(a, trousers) - flat_xy(b, trousers)) for _, a, b in PAIRS["trousers"]
     ]
-    assert default.choose_pairs(legs, np.zeros((1, 8))).tolist() == [int(np.argmax(legs_width))]
+    assert int(np.argmax(legs_width)) != 0  # the widest are hems, not the waist corners
+    assert default.choose_pairs(legs, np.zeros((1, 8))).tolist() == [0]  # the waist corners
+    widest = unfold.configure(prefer=["bottom_corners"])
+    assert widest.choose_pairs(legs, np.zeros((1, 8))).tolist() == [int(np.argmax(legs_width))]
     with pytest.raises(ValueError, match=r"\['hems'\] are not grasp pairs of any category"):
         unfold.configure(prefer=["hems"]).choose_pairs(episodes, tied)
 

@@ -2,8 +2,8 @@
 
 Four candidate grasp pairs per category; the pair whose two points the policy scores best
 (mean score) is flung; of those tied, the first of ``prefer`` (by default the bottom corners,
-then the sleeve middles: the pairs whose flings spread tops, measured in docs/benchmarks.md),
-else the widest. At most ``max_flings`` flings, stopping early once the normalised coverage
+then the sleeve middles, then the waist corners: the pairs whose flings spread tops, the dress
+and the trousers, measured in docs/benchmarks.md), else the widest. At most ``max_flings`` flings, stopping early once the normalised coverage
 exceeds ``stop_coverage``; success when the final normalised coverage exceeds
 ``success_coverage``.
 """
@@ -58,7 +58,7 @@ class Unfold(Task):
     stop_coverage: float = 0.8
     success_coverage: float = 0.85
     tie_tolerance: float = 1e-6
-    prefer: tuple[str, ...] = ("bottom_corners", "sleeve_middles")
+    prefer: tuple[str, ...] = ("bottom_corners", "sleeve_middles", "waist_corners")
 
     summary_metrics: ClassVar[dict[str, str]] = {
         "mean_coverage": "coverage",

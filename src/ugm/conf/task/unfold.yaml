@@ -5,6 +5,6 @@ params:
   max_flings: 3
   stop_coverage: 0.8      # stop flinging once normalised coverage exceeds this
   success_coverage: 0.85  # success: final normalised coverage above this
-  prefer: [bottom_corners, sleeve_middles]  # grasp pairs flung first when scores tie (the
-                          #   oracle's do), in order; another category's names are skipped.
-                          #   []: the widest tied pair. Why these: docs/benchmarks.md
+  # grasp pairs flung first when scores tie (the oracle's do), in order; another category's
+  # names are skipped; []: the widest tied pair. Why these: docs/benchmarks.md
+  prefer: [bottom_corners, sleeve_middles, waist_corners]
