@@ -3,9 +3,9 @@
 Four candidate grasp pairs per category; the pair whose two points the policy scores best
 (mean score) is flung; of those tied, the first of ``prefer`` (by default the bottom corners,
 then the sleeve middles, then the waist corners: the pairs whose flings spread tops, the dress
-and the trousers, measured in docs/benchmarks.md), else the widest. At most ``max_flings`` flings, stopping early once the normalised coverage
-exceeds ``stop_coverage``; success when the final normalised coverage exceeds
-``success_coverage``.
+and the trousers, measured in docs/benchmarks.md), else the widest. At most ``max_flings``
+flings, stopping early once the normalised coverage exceeds ``stop_coverage``; success when the
+final normalised coverage exceeds ``success_coverage``.
 """
 
 from __future__ import annotations
