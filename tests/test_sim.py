@@ -309,6 +309,23 @@ def test_hang_on_the_rack():
         GarmentSim([g], config=cpu_config(rack={}))
 
 
+def test_rack_friction_sets_the_rack_surface_alone():
+    """``rack.friction`` is the cloth-rack coefficient (Newton takes the geometric mean of the
+    cloth's and the shape's, so the shapes get friction^2 / cloth friction); None keeps the
+    table's."""
+    g = make_garment("tops", seed=4, resolution="tiny")
+    rack = {"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035}
+    cloth = cpu_config().cloth.friction
+    mu = {}
+    for friction in (None, 1.0):
+        sim = GarmentSim([g], config=cpu_config(rack={**rack, "friction": friction}))
+        mu[friction] = sim.model.shape_material_mu.numpy()  # the post, the rod, the table
+    assert np.allclose(mu[None], cloth)
+    assert np.allclose(mu[1.0][:2], 1.0**2 / cloth) and mu[1.0][2] == pytest.approx(cloth)
+    with pytest.raises(ValueError, match=r"rack.friction=-1.0 must be >= 0"):
+        cpu_config(rack={**rack, "friction": -1.0})
+
+
 def test_hang_carries_the_garment_over_the_rods_middle():
     """A top lying behind the rod and past its end (the rod is 0.6 m long, the neck 0.5 m from
     its middle): carried straight over, it would miss the rod; the hang lifts it on its own side,

@@ -175,7 +175,8 @@ def test_hang_runs_with_oracle_and_random(root):
         m = records[0]["metrics"]
         assert m["held"] in (0.0, 1.0) and m["touching_table"] in (0.0, 1.0)
         assert records[0]["success"] == (m["held"] == 1.0 and m["touching_table"] == 0.0)
-        assert "hang_rate" in summary
+        assert m["hang_point_to_rod"] >= 0.0  # where the neck ended, m from the rod's axis
+        assert {"hang_rate", "mean_hang_point_to_rod"} <= set(summary)
 
 
 def test_ours_policy_follows_the_demo(root, smoke_run):

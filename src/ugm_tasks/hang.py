@@ -14,6 +14,7 @@ from typing import ClassVar
 import numpy as np
 
 from ugm.tasks import Episodes, Outcome, Primitive, Stage, Task
+from ugm.tasks.task import flat_vertex
 
 HANG_POINT = {
     "tops": "neck_back_center",
@@ -42,6 +43,7 @@ class Hang(Task):
         "hang_rate": "held",
         "table_contact_rate": "touching_table",
         "mean_lowest_point": "min_z",
+        "mean_hang_point_to_rod": "hang_point_to_rod",
     }
 
     def stages(self, category: str) -> tuple[Stage, ...]:
@@ -72,13 +74,14 @@ class Hang(Task):
         from ugm.sim import metrics
 
         rack = episodes.sim.config.rack
-        ends = [(s * rack.rod_length / 2, rack.rod_y, rack.rod_height) for s in (-1, 1)]
+        ends = [np.array((s * rack.rod_length / 2, rack.rod_y, rack.rod_height)) for s in (-1, 1)]
         out = []
-        for q in episodes.sim.positions():
+        for q, garment in zip(episodes.sim.positions(), episodes.garments, strict=True):
+            point = q[flat_vertex(HANG_POINT[garment.category], garment)]
             check = metrics.hang_check(
                 q,
-                rod_start=np.array(ends[0]),
-                rod_end=np.array(ends[1]),
+                rod_start=ends[0],
+                rod_end=ends[1],
                 rod_radius=rack.rod_radius,
                 contact_tol=self.contact_tol,
                 hold_tol=self.hold_tol,
@@ -87,6 +90,9 @@ class Hang(Task):
                 "held": float(check.held_by_rod),
                 "touching_table": float(check.touching_table),
                 "min_z": check.min_z,
+                # the demonstrated point's distance to the rod's axis (along x, so the nearest
+                # point of the axis is the point clipped to its ends), m
+                "hang_point_to_rod": float(np.linalg.norm(point - np.clip(point, *ends))),
             }
             out.append(Outcome(check.success, values, check.reason))
         return out

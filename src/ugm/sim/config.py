@@ -188,6 +188,9 @@ class RackConfig:
         rod_height: height of the rod's axis above the table, m.
         rod_y: y of the rod's axis, m (the rod runs along x, centred on x = 0).
         rod_length: m. rod_radius: m. post_radius: m.
+        friction: cloth-rack friction coefficient (the rod's surface: about 0.3-0.5 for
+            lacquered wood or steel on cotton, 1 or more for a rubber-coated rod); None:
+            ``cloth.friction``, as on the table.
     """
 
     rod_height: float = 1.1
@@ -195,6 +198,7 @@ class RackConfig:
     rod_length: float = 1.0
     rod_radius: float = 0.02
     post_radius: float = 0.02
+    friction: float | None = None
 
 
 @dataclass(frozen=True)
@@ -255,6 +259,8 @@ class SimConfig:
                 "cloth's and the table's friction by their geometric mean, so a frictionless "
                 "cloth would make the table frictionless too)"
             )
+        if self.rack is not None and self.rack.friction is not None and not self.rack.friction >= 0:
+            raise ValueError(f"sim config rack.friction={self.rack.friction!r} must be >= 0")
         _check_count("cloth.self_contact_projection_passes", c.self_contact_projection_passes, 0)
         _check_count("gripper.fling_lift_tries", self.gripper.fling_lift_tries, 0)
         if c.self_friction_load is not None and not (

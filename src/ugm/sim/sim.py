@@ -147,12 +147,18 @@ class GarmentSim:
         # coefficients; self-contact uses the cloth's alone
         self_friction = c.friction if c.self_friction is None else c.self_friction
 
+        def shape_mu(friction: float) -> float:  # a shape's mu giving this cloth-shape friction
+            return friction**2 / self_friction if friction else 0.0
+
         def new_builder() -> newton.ModelBuilder:
             builder = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY * S))
             builder.default_shape_cfg.ke = c.contact_ke
             builder.default_shape_cfg.kd = c.contact_kd
-            builder.default_shape_cfg.mu = c.friction**2 / self_friction if c.friction else 0.0
+            builder.default_shape_cfg.mu = shape_mu(c.friction)
             return builder
+
+        rack_friction = None if cfg.rack is None else cfg.rack.friction
+        rack_mu = shape_mu(c.friction if rack_friction is None else rack_friction)
 
         builder = new_builder()
         for w, g in enumerate(self.garments):
@@ -176,7 +182,7 @@ class GarmentSim:
                 particle_radius=c.particle_radius * S,
             )
             if cfg.rack is not None:
-                self._add_rack(world, self.world_offsets[w])
+                self._add_rack(world, self.world_offsets[w], mu=rack_mu)
             world.color(include_bending=c.color_bending)
             builder.add_world(world)
         builder.add_ground_plane()
@@ -736,22 +742,34 @@ class GarmentSim:
         )
 
     # ----------------------------------------------------------------------- internals
-    def _add_rack(self, builder, offset: np.ndarray) -> None:
+    def _add_rack(self, builder, offset: np.ndarray, *, mu: float) -> None:
+        """The rack's post and rod in ``builder``'s world, their surfaces of friction ``mu``
+        (Newton's shape coefficient)."""
         rack, S = self.config.rack, self.config.scale
+        surface = builder.default_shape_cfg.copy()
+        surface.mu = mu
         x0 = offset[0] - rack.rod_length / 2
         post = wp.transform(
             wp.vec3(*(np.array([x0, offset[1] + rack.rod_y, rack.rod_height / 2]) * S)),
             wp.quat_identity(),
         )
         builder.add_shape_capsule(
-            -1, xform=post, radius=rack.post_radius * S, half_height=rack.rod_height / 2 * S
+            -1,
+            xform=post,
+            radius=rack.post_radius * S,
+            half_height=rack.rod_height / 2 * S,
+            cfg=surface,
         )
         along_x = wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), math.pi / 2)
         rod = wp.transform(
             wp.vec3(*(np.array([offset[0], offset[1] + rack.rod_y, rack.rod_height]) * S)), along_x
         )
         builder.add_shape_capsule(
-            -1, xform=rod, radius=rack.rod_radius * S, half_height=rack.rod_length / 2 * S
+            -1,
+            xform=rod,
+            radius=rack.rod_radius * S,
+            half_height=rack.rod_length / 2 * S,
+            cfg=surface,
         )
 
     def _lowered_onto_cloth(

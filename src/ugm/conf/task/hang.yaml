@@ -10,3 +10,4 @@ rack:                 # merged into sim.rack (ugm.sim.RackConfig); the rod must 
   rod_length: 1.0
   rod_radius: 0.02
   post_radius: 0.02
+  friction: null      # cloth-rack friction (null: the cloth's, as on the table; ~1 rubber-coated)
