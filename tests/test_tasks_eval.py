@@ -13,10 +13,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from test_sim import cpu_config
 from test_tasks import compose_cfg, with_cpu
-from ugm.tasks import evaluate
+from ugm.garments import make_garment
+from ugm.sim import GarmentSim
+from ugm.tasks import Episodes, evaluate, load_task
 
 REPO = Path(__file__).resolve().parents[1]
 SUMMARY_KEYS = {
@@ -174,9 +178,30 @@ def test_hang_runs_with_oracle_and_random(root):
         check_valid(summary, records, run_dir, 1)
         m = records[0]["metrics"]
         assert m["held"] in (0.0, 1.0) and m["touching_table"] in (0.0, 1.0)
-        assert records[0]["success"] == (m["held"] == 1.0 and m["touching_table"] == 0.0)
-        assert m["hang_point_to_rod"] >= 0.0  # where the neck ended, m from the rod's axis
+        by_the_neck = m["hang_point_to_rod"] <= 0.2  # where it ended, m from the rod's axis
+        assert records[0]["success"] == (
+            m["held"] == 1.0 and m["touching_table"] == 0.0 and by_the_neck
+        )
         assert {"hang_rate", "mean_hang_point_to_rod"} <= set(summary)
+
+
+def test_hang_succeeds_only_by_the_demonstrated_point():
+    """Grasped by the back of the neck (the demonstrated point) or by the hem's middle, a top
+    stays on the rod either way; only the first hangs by the neck."""
+    g = make_garment("tops", seed=4, resolution="tiny", sleeve_length=0.3)
+    rack = {"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035}  # test_hang_on_the_rack's
+    sim = GarmentSim([g, g], config=cpu_config(rack=rack))
+    episodes = Episodes(sim, category="tops", seeds=[0, 1])
+    q = sim.positions()
+    by = [g.keypoints["neck_back_center"], g.keypoints["hem_center"]]
+    pick = np.stack([q[w][[v]] for w, v in enumerate(by)])  # (2, 1, 3)
+    hang = load_task("hang")
+    assert all(r.valid for r in hang.act(episodes, 0, pick, None))
+    neck, hem = hang.judge(episodes)
+    assert neck.success, neck.reason
+    assert hem.metrics["held"] == 1.0 and hem.metrics["touching_table"] == 0.0, hem.reason
+    assert not hem.success and "hangs by another place" in hem.reason
+    assert neck.metrics["hang_point_to_rod"] <= 0.2 < hem.metrics["hang_point_to_rod"]
 
 
 def test_ours_policy_follows_the_demo(root, smoke_run):

@@ -2,7 +2,11 @@
 
 Pick the demonstrated point, lift it above the rod, carry it over, lower it behind until about
 ``drape`` of the garment's length hangs there, release, settle. Success: no particle touches the
-table and the garment is held by the rod.
+table, the garment is held by the rod, and it hangs by the demonstrated point: that point ends
+within ``hang_point_bar`` of the rod's axis (a garment slides on the rod until the place it
+hangs by catches on top; grasped elsewhere it hangs by that place, the demonstrated point far
+below; docs/benchmarks.md, "What holds a garment on the rod"). The authors' rule asks the
+garment's top point to end within about 0.5 m of the rod.
 """
 
 from __future__ import annotations
@@ -32,12 +36,14 @@ class Hang(Task):
         drape: fraction of the garment's flat length lowered behind the rod.
         contact_tol: a particle below this height touches the table, m.
         hold_tol: a particle within the rod radius plus this of the rod's axis rests on it, m.
+        hang_point_bar: the demonstrated point ends at most this far from the rod's axis, m.
     """
 
     clearance: float = 0.15
     drape: float = 0.5
     contact_tol: float = 0.01
     hold_tol: float = 0.03
+    hang_point_bar: float = 0.2
 
     summary_metrics: ClassVar[dict[str, str]] = {
         "hang_rate": "held",
@@ -86,21 +92,30 @@ class Hang(Task):
                 contact_tol=self.contact_tol,
                 hold_tol=self.hold_tol,
             )
+            # the demonstrated point's distance to the rod's axis (along x, so the nearest
+            # point of the axis is the point clipped to its ends), m
+            to_rod = float(np.linalg.norm(point - np.clip(point, *ends)))
+            by_point = to_rod <= self.hang_point_bar
+            reason = check.reason
+            if check.success and not by_point:
+                reason = (
+                    f"hangs by another place: {HANG_POINT[garment.category]} ends {to_rod:.3f} m "
+                    f"from the rod's axis (bar {self.hang_point_bar} m)"
+                )
             values = {
                 "held": float(check.held_by_rod),
                 "touching_table": float(check.touching_table),
                 "min_z": check.min_z,
-                # the demonstrated point's distance to the rod's axis (along x, so the nearest
-                # point of the axis is the point clipped to its ends), m
-                "hang_point_to_rod": float(np.linalg.norm(point - np.clip(point, *ends))),
+                "hang_point_to_rod": to_rod,
             }
-            out.append(Outcome(check.success, values, check.reason))
+            out.append(Outcome(check.success and by_point, values, reason))
         return out
 
     def success_rule(self) -> str:
         return (
             f"success: no particle below {self.contact_tol} m (the table) and some particle within "
-            f"the rod radius + {self.hold_tol} m of the rod's axis, after release and settling"
+            f"the rod radius + {self.hold_tol} m of the rod's axis, after release and settling, "
+            f"and the demonstrated point within {self.hang_point_bar} m of the rod's axis"
         )
 
 
