@@ -283,11 +283,13 @@ def test_diverging_world_is_flagged_and_others_go_on(two_worlds):
     assert not sim.diverged.any()
 
 
+SMALL_RACK = {"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035}
+"""A rack for one tiny top: low enough for short hangs, a rod thick enough for its edges."""
+
+
 def test_hang_on_the_rack():
     g = make_garment("tops", seed=4, resolution="tiny", sleeve_length=0.3)
-    sim = GarmentSim(
-        [g], config=cpu_config(rack={"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035})
-    )
+    sim = GarmentSim([g], config=cpu_config(rack=SMALL_RACK))
     q = sim.positions()[0]
     pick = q[[g.keypoints["neck_back_center"]]][None]
     results = sim.hang(pick)
@@ -314,16 +316,15 @@ def test_rack_friction_sets_the_rack_surface_alone():
     cloth's and the shape's, so the shapes get friction^2 / cloth friction); None keeps the
     table's."""
     g = make_garment("tops", seed=4, resolution="tiny")
-    rack = {"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035}
     cloth = cpu_config().cloth.friction
     mu = {}
     for friction in (None, 1.0):
-        sim = GarmentSim([g], config=cpu_config(rack={**rack, "friction": friction}))
+        sim = GarmentSim([g], config=cpu_config(rack={**SMALL_RACK, "friction": friction}))
         mu[friction] = sim.model.shape_material_mu.numpy()  # the post, the rod, the table
     assert np.allclose(mu[None], cloth)
     assert np.allclose(mu[1.0][:2], 1.0**2 / cloth) and mu[1.0][2] == pytest.approx(cloth)
     with pytest.raises(ValueError, match=r"rack.friction=-1.0 must be >= 0"):
-        cpu_config(rack={**rack, "friction": -1.0})
+        cpu_config(rack={**SMALL_RACK, "friction": -1.0})
 
 
 def test_hang_carries_the_garment_over_the_rods_middle():
@@ -332,7 +333,7 @@ def test_hang_carries_the_garment_over_the_rods_middle():
     carries it to the middle and across (here towards -y). Checked at the release, before the
     garment settles: whether it then stays is the drape's balance, not the carry's."""
     g = make_garment("tops", seed=4, resolution="tiny", sleeve_length=0.3)
-    rack = {"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035, "rod_length": 0.6}
+    rack = {**SMALL_RACK, "rod_length": 0.6}
     sim = GarmentSim([g], config=cpu_config(rack=rack))
     sim.set_positions([g.vertices + np.array([0.5, 0.8, 0.0], dtype=np.float32)])
     q = sim.positions()[0]

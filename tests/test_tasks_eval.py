@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_sim import cpu_config
+from test_sim import SMALL_RACK, cpu_config
 from test_tasks import compose_cfg, with_cpu
 from ugm.garments import make_garment
 from ugm.sim import GarmentSim
@@ -189,8 +189,7 @@ def test_hang_succeeds_only_by_the_demonstrated_point():
     """Grasped by the back of the neck (the demonstrated point) or by the hem's middle, a top
     stays on the rod either way; only the first hangs by the neck."""
     g = make_garment("tops", seed=4, resolution="tiny", sleeve_length=0.3)
-    rack = {"rod_height": 0.8, "rod_y": 0.3, "rod_radius": 0.035}  # test_hang_on_the_rack's
-    sim = GarmentSim([g, g], config=cpu_config(rack=rack))
+    sim = GarmentSim([g, g], config=cpu_config(rack=SMALL_RACK))
     episodes = Episodes(sim, category="tops", seeds=[0, 1])
     q = sim.positions()
     by = [g.keypoints["neck_back_center"], g.keypoints["hem_center"]]

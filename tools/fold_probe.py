@@ -1,10 +1,11 @@
 """Issue 11's fold probe: does a left-right fold stay folded after the release?
 
-Tops 2 and 4 (tiny, or at the edge length given), the left-right fold (left shoulder and left hem corner onto the right ones)
-as one two-arm ``pick_place(settle=False)`` from flat, then one second of free frames; prints,
-per top, the distance between each placed corner and its target (shoulders / hem corners, m) at
-the release, 10 frames later and a second later, the height the grippers let go at, the
-cloth's height then (95th percentile of its particles, m) and the mean particle speed at the end.
+Tops 2 and 4 (tiny, or at the edge length given), the left-right fold (left shoulder and left
+hem corner onto the right ones) as one two-arm ``pick_place(settle=False)`` from flat, then one
+second of free frames; prints, per top, the distance between each placed corner and its target
+(shoulders / hem corners, m) at the release, 10 frames later and a second later, the height the
+grippers let go at, the cloth's height then (95th percentile of its particles, m) and the mean
+particle speed at the end.
 
     .venv/bin/python tools/fold_probe.py PROFILE [resolution=EDGE] [KEY=VALUE ...]
 PROFILE: a sim config group (default, cpu); resolution: the tops' mesh edge length, m (default
