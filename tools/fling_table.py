@@ -5,7 +5,8 @@ each flung once by a keypoint pair from a flat or a RAND state; prints coverage 
     .venv/bin/python tools/fling_table.py rand hem_corner gripper.fling_max_height=1.8
 START: flat, or rand (``random_deform(3, seed=0)``, each world its own moves; the same state
 for every PAIR under the same physics); PAIR: a keypoint name without left_/right_ (hem_corner,
-sleeve_middle, sleeve_end, shoulder); KEY=VALUE: sim overrides. Env: SEEDS (garment seeds,
+sleeve_middle, sleeve_end, shoulder), or two full names with a comma
+(left_sleeve_end,right_hem_corner); KEY=VALUE: sim overrides. Env: SEEDS (garment seeds,
 default the val tops 1000000-1000003), GIF=DIR (a rollout GIF per top)."""
 
 import json
@@ -36,12 +37,8 @@ if start == "rand":
     sim.random_deform(3, seed=0)  # each world its own moves (GarmentSim._world_rng)
 q = sim.positions()
 before = [metrics.coverage(q[w], g) for w, g in enumerate(garments)]
-pick = np.stack(
-    [
-        np.stack([q[w][g.keypoints[f"left_{pair}"]], q[w][g.keypoints[f"right_{pair}"]]])
-        for w, g in enumerate(garments)
-    ]
-)
+names = pair.split(",") if "," in pair else [f"left_{pair}", f"right_{pair}"]
+pick = np.stack([np.stack([q[w][g.keypoints[n]] for n in names]) for w, g in enumerate(garments)])
 recorder = FrameRecorder(sim, range(len(seeds)), every=3) if os.environ.get("GIF") else None
 if recorder:
     sim.frame_callbacks.append(recorder)
