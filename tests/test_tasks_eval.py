@@ -182,7 +182,7 @@ def test_hang_runs_with_oracle_and_random(root):
         assert records[0]["success"] == (
             m["held"] == 1.0 and m["touching_table"] == 0.0 and by_the_neck
         )
-        assert {"hang_rate", "mean_hang_point_to_rod"} <= set(summary)
+        assert {"hang_rate", "mean_hang_point_to_rod", "mean_rest_speed"} <= set(summary)
 
 
 def test_hang_succeeds_only_by_the_demonstrated_point():
@@ -201,6 +201,12 @@ def test_hang_succeeds_only_by_the_demonstrated_point():
     assert hem.metrics["held"] == 1.0 and hem.metrics["touching_table"] == 0.0, hem.reason
     assert not hem.success and "hangs by another place" in hem.reason
     assert neck.metrics["hang_point_to_rod"] <= 0.2 < hem.metrics["hang_point_to_rod"]
+    # judged once still as a whole (the judge waits up to task.params.rest_time, 4 s, after the
+    # release; single particles of hanging cloth keep jittering at about 0.1 m/s, its fastest)
+    for world, outcome in enumerate((neck, hem)):
+        speeds = np.linalg.norm(sim.velocities()[world], axis=1)
+        assert speeds.mean() < sim.config.settle_speed
+        assert outcome.metrics["rest_speed"] == pytest.approx(speeds.max())
 
 
 def test_ours_policy_follows_the_demo(root, smoke_run):

@@ -1,7 +1,8 @@
 """``hang``: hang the garment on a rack (paper Section 5).
 
 Pick the demonstrated point, lift it above the rod, carry it over, lower it behind until about
-``drape`` of the garment's length hangs there, release, settle. Success: no particle touches the
+``drape`` of the garment's length hangs there, release, and wait until the garment is at rest
+(every particle slower than the simulator's ``settle_speed``), at most ``rest_time``. Success: no particle touches the
 table, the garment is held by the rod, and it hangs by the demonstrated point: that point ends
 within ``hang_point_bar`` of the rod's axis (a garment slides on the rod until the place it
 hangs by catches on top; grasped elsewhere it hangs by that place, the demonstrated point far
@@ -12,6 +13,7 @@ garment's top point to end within about 0.5 m of the rod.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -37,6 +39,9 @@ class Hang(Task):
         contact_tol: a particle below this height touches the table, m.
         hold_tol: a particle within the rod radius plus this of the rod's axis rests on it, m.
         hang_point_bar: the demonstrated point ends at most this far from the rod's axis, m.
+        rest_time: after the release the judge waits until the garment is at rest, at most
+            this long, s: a garment sliding off the rod is judged once it has fallen (tops
+            slide off for 2-2.5 s), not while it still passes the rod.
     """
 
     clearance: float = 0.15
@@ -44,25 +49,33 @@ class Hang(Task):
     contact_tol: float = 0.01
     hold_tol: float = 0.03
     hang_point_bar: float = 0.2
+    rest_time: float = 4.0
 
     summary_metrics: ClassVar[dict[str, str]] = {
         "hang_rate": "held",
         "table_contact_rate": "touching_table",
         "mean_lowest_point": "min_z",
         "mean_hang_point_to_rod": "hang_point_to_rod",
+        "mean_rest_speed": "rest_speed",
     }
+
+    def __post_init__(self):
+        if not (math.isfinite(self.rest_time) and self.rest_time >= 0.0):
+            raise ValueError(
+                f"hang rest_time must be a finite number >= 0 s, got {self.rest_time!r}"
+            )
 
     def stages(self, category: str) -> tuple[Stage, ...]:
         self.check_category(category)
         return (Stage("pick", {"hang_point": HANG_POINT[category]}),)
 
     def act(self, episodes: Episodes, stage_index: int, points, scores):
-        return episodes.sim.hang(
-            points[:, :1],
-            clearance=self.clearance,
-            drape=self.drape,
-            active=episodes.active.copy(),
+        sim = episodes.sim
+        results = sim.hang(
+            points[:, :1], clearance=self.clearance, drape=self.drape, active=episodes.active.copy()
         )
+        sim.settle(max_frames=math.ceil(self.rest_time / sim.config.frame_dt))
+        return results
 
     def primitive(
         self, category: str, stage_index: int, points, scores, *, sim_config=None
@@ -82,7 +95,10 @@ class Hang(Task):
         rack = episodes.sim.config.rack
         ends = [np.array((s * rack.rod_length / 2, rack.rod_y, rack.rod_height)) for s in (-1, 1)]
         out = []
-        for q, garment in zip(episodes.sim.positions(), episodes.garments, strict=True):
+        speeds = [float(np.linalg.norm(v, axis=1).max()) for v in episodes.sim.velocities()]
+        for q, garment, speed in zip(
+            episodes.sim.positions(), episodes.garments, speeds, strict=True
+        ):
             point = q[flat_vertex(HANG_POINT[garment.category], garment)]
             check = metrics.hang_check(
                 q,
@@ -107,6 +123,7 @@ class Hang(Task):
                 "touching_table": float(check.touching_table),
                 "min_z": check.min_z,
                 "hang_point_to_rod": to_rod,
+                "rest_speed": speed,  # the fastest particle's speed when judged, m/s
             }
             out.append(Outcome(check.success and by_point, values, reason))
         return out
@@ -114,8 +131,9 @@ class Hang(Task):
     def success_rule(self) -> str:
         return (
             f"success: no particle below {self.contact_tol} m (the table) and some particle within "
-            f"the rod radius + {self.hold_tol} m of the rod's axis, after release and settling, "
-            f"and the demonstrated point within {self.hang_point_bar} m of the rod's axis"
+            f"the rod radius + {self.hold_tol} m of the rod's axis, once at rest after the release "
+            f"(at most {self.rest_time} s), and the demonstrated point within "
+            f"{self.hang_point_bar} m of the rod's axis"
         )
 
 

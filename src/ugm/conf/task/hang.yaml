@@ -5,6 +5,7 @@ params:
   clearance: 0.15     # m above the rod
   drape: 0.5          # fraction of the garment's length lowered behind the rod
   hang_point_bar: 0.2 # m: success needs the demonstrated point this near the rod's axis
+  rest_time: 4.0      # s: judged once at rest after the release, waiting at most this long
 rack:                 # merged into sim.rack (ugm.sim.RackConfig); the rod must be thicker than
   rod_height: 1.1     # half the mesh edge length minus the particle radius
   rod_y: 0.45
