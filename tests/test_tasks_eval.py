@@ -202,7 +202,7 @@ def test_hang_succeeds_only_by_the_demonstrated_point():
     assert not hem.success and "hangs by another place" in hem.reason
     assert neck.metrics["hang_point_to_rod"] <= 0.2 < hem.metrics["hang_point_to_rod"]
     # judged once still as a whole (the judge waits up to task.params.rest_time, 4 s, after the
-    # release; single particles of hanging cloth keep jittering at about 0.1 m/s, its fastest)
+    # settling; single particles of hanging cloth keep jittering at about 0.1 m/s, its fastest)
     for world, outcome in enumerate((neck, hem)):
         speeds = np.linalg.norm(sim.velocities()[world], axis=1)
         assert speeds.mean() < sim.config.settle_speed

@@ -1,12 +1,13 @@
 """``hang``: hang the garment on a rack (paper Section 5).
 
 Pick the demonstrated point, lift it above the rod, carry it over, lower it behind until about
-``drape`` of the garment's length hangs there, release, and wait until the garment is at rest
-(every particle slower than the simulator's ``settle_speed``), at most ``rest_time``. Success: no particle touches the
-table, the garment is held by the rod, and it hangs by the demonstrated point: that point ends
-within ``hang_point_bar`` of the rod's axis (a garment slides on the rod until the place it
-hangs by catches on top; grasped elsewhere it hangs by that place, the demonstrated point far
-below; docs/benchmarks.md, "What holds a garment on the rod"). The authors' rule asks the
+``drape`` of the garment's length hangs there, release, settle, and wait on until the garment
+is at rest (every particle slower than the simulator's ``settle_speed``), at most ``rest_time``
+more. Success: no particle touches the table, the garment is held by the rod, and it hangs by
+the demonstrated point: that point ends within ``hang_point_bar`` of the rod's axis (a garment
+slides on the rod until the place it hangs by catches on top; grasped elsewhere it hangs by
+that place, the demonstrated point far below; docs/benchmarks.md, "What holds a garment on the
+rod"). The authors' rule asks the
 garment's top point to end within about 0.5 m of the rod.
 """
 
@@ -39,9 +40,10 @@ class Hang(Task):
         contact_tol: a particle below this height touches the table, m.
         hold_tol: a particle within the rod radius plus this of the rod's axis rests on it, m.
         hang_point_bar: the demonstrated point ends at most this far from the rod's axis, m.
-        rest_time: after the release the judge waits until the garment is at rest, at most
-            this long, s: a garment sliding off the rod is judged once it has fallen (tops
-            slide off for 2-2.5 s), not while it still passes the rod.
+        rest_time: after the primitive's own settling (``sim.settle_frames``) the judge waits
+            on until the garment is at rest, at most this much longer, s: a garment sliding
+            off the rod is judged once it has fallen (tops slide off for 2-2.5 s), not while it
+            still passes the rod.
     """
 
     clearance: float = 0.15
@@ -132,7 +134,7 @@ class Hang(Task):
         return (
             f"success: no particle below {self.contact_tol} m (the table) and some particle within "
             f"the rod radius + {self.hold_tol} m of the rod's axis, once at rest after the release "
-            f"(at most {self.rest_time} s), and the demonstrated point within "
+            f"(at most {self.rest_time} s beyond the settling), and the demonstrated point within "
             f"{self.hang_point_bar} m of the rod's axis"
         )
 
