@@ -25,6 +25,10 @@ from ugm.data.pairs import (
 
 def test_shards_hold_every_state(smoke_shards, smoke_run):
     _, cfg, _, _ = smoke_run
+    held_out = cfg.data.selfplay.held_out_states
+    assert held_out != cfg.data.selfplay.states  # the smoke run has its own held-out count
+    for split in ("val", "test"):
+        assert {s.num_states for s in smoke_shards.load(split)} == {held_out + 1}
     for shard in smoke_shards.load("train"):
         S = cfg.data.selfplay.states + 1
         assert shard.num_states == S and shard.action_kinds[0] == "flat"
@@ -244,6 +248,8 @@ def test_parts_split_the_garments(smoke_run):
         odd.write_bytes(kept)
     with pytest.raises(ValueError, match="part must be"):
         SelfPlayConfig(part=2, parts=2)
+    with pytest.raises(ValueError, match="held_out_states must be null or an int >= 1, got 0"):
+        SelfPlayConfig(held_out_states=0)
 
 
 def test_multirun_launcher_runs_the_parts(smoke_run):

@@ -52,7 +52,7 @@ def bench(
             "tops", {"train": worlds}, root=Path(tmp) / "garments", resolution=resolution,
             progress=False,
         )  # fmt: skip
-        batch = [(g, Path(tmp) / "shards" / g.name) for g in garments.splits["train"]]
+        batch = [(g, Path(tmp) / "shards" / g.name, states) for g in garments.splits["train"]]
         done = _simulate_batch(batch, sim_config, config)
     return {
         "device": device,

@@ -47,10 +47,11 @@ def prepare_data(cfg: DictConfig, *, progress: bool = True) -> tuple[GarmentSet,
         progress=progress,
     )
     log.info(
-        "self-play data: %s (%s garments; %d states each)",
+        "self-play data: %s (%s garments; %d states each, val and test %d)",
         data.directory,
         ", ".join(f"{k} {len(v)}" for k, v in data.splits.items()),
-        config.states + 1,
+        config.moves("train") + 1,
+        config.moves("test") + 1,
     )
     return garment_set, data
 

@@ -46,6 +46,9 @@ class SelfPlayConfig:
 
     Attributes:
         states: moves per garment; the shard holds ``states + 1`` states (the flat one first).
+        held_out_states: moves per val and test garment; ``None``: ``states``. With few
+            moves per training garment (more garments for the same simulation) the held-out
+            garments can keep enough moves for pairs between two deformed states.
         points: observed points per state.
         drop_probability: chance that a move is a drop instead of a pick-and-place.
         drop_height: (low, high) drop heights, m.
@@ -60,6 +63,7 @@ class SelfPlayConfig:
     """
 
     states: int = 20
+    held_out_states: int | None = None
     points: int = 10000
     drop_probability: float = 0.1
     drop_height: tuple[float, float] = (0.3, 0.6)
@@ -75,6 +79,11 @@ class SelfPlayConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"self-play {name} must be an int >= 1, got {value!r}")
+        held_out = self.held_out_states
+        if held_out is not None and (not isinstance(held_out, int) or held_out < 1):
+            raise ValueError(
+                f"self-play held_out_states must be null or an int >= 1, got {held_out!r}"
+            )
         if not isinstance(self.recycle, bool):
             raise ValueError(f"self-play recycle must be true or false, got {self.recycle!r}")
         if not 0 <= self.part < self.parts:
@@ -88,6 +97,12 @@ class SelfPlayConfig:
             raise ValueError(
                 f"self-play drop_height must be (low, high) with 0 < low <= high, got {self.drop_height}"
             )
+
+    def moves(self, split: str) -> int:
+        """Moves per garment of ``split`` ("train", "val" or "test")."""
+        if split == "train" or self.held_out_states is None:
+            return self.states
+        return self.held_out_states
 
     @classmethod
     def from_dict(cls, values: dict) -> SelfPlayConfig:
@@ -144,6 +159,7 @@ def generate_selfplay(
             k: v
             for k, v in asdict(config).items()
             if k not in ("worlds", "workers", "recycle", "part", "parts")
+            and not (k == "held_out_states" and v is None)  # data sets made before it stay
         },
     }
     digest = hashlib.sha1(json.dumps(shaping, sort_keys=True).encode()).hexdigest()[:10]
@@ -153,8 +169,8 @@ def generate_selfplay(
         split: [directory / split / path.name for path in garment_set.splits[split]]
         for split in splits
     }
-    todo = [
-        (garment, shard)
+    todo = [  # (garment file, shard file, moves)
+        (garment, shard, config.moves(split))
         for split in splits
         for i, (garment, shard) in enumerate(
             zip(garment_set.splits[split], shard_splits[split], strict=True)
@@ -163,7 +179,10 @@ def generate_selfplay(
     ]
     batches = [todo[i : i + config.worlds] for i in range(0, len(todo), config.worlds)]
     bar = tqdm(
-        total=len(todo) * config.states, desc="self-play", unit="sample", disable=not progress
+        total=sum(moves for *_, moves in todo),
+        desc="self-play",
+        unit="sample",
+        disable=not progress,
     )
     if config.workers == 1 or len(batches) <= 1:
         for batch in batches:
@@ -174,7 +193,7 @@ def generate_selfplay(
             futures = {pool.submit(_simulate_batch, b, sim_config, config): b for b in batches}
             for future in as_completed(futures):
                 future.result()
-                bar.update(len(futures[future]) * config.states)
+                bar.update(sum(moves for *_, moves in futures[future]))
     bar.close()
     if config.parts > 1:
         shard_splits = {k: [p for p in v if p.exists()] for k, v in shard_splits.items()}
@@ -182,14 +201,15 @@ def generate_selfplay(
 
 
 def _simulate_batch(
-    batch: list[tuple[Path, Path]], sim_config: dict, config: SelfPlayConfig, *, progress=None
+    batch: list[tuple[Path, Path, int]], sim_config: dict, config: SelfPlayConfig, *, progress=None
 ) -> dict:
-    """Runs self-play on one batch of garments in one simulator and writes their shards;
-    ``progress(n)`` is told of every n moves done. Returns what it did: ``frames`` simulated,
+    """Runs self-play on one batch of (garment file, shard file, moves) in one simulator and
+    writes their shards; ``progress(n)`` is told of every n moves done. Returns what it did: ``frames`` simulated,
     ``moves`` made, ``build_s`` and ``play_s`` (seconds building the simulator, then playing)."""
     from ugm.sim import GarmentSim  # imported here: worker processes start from scratch
 
-    garments = [Garment.load(garment_path) for garment_path, _ in batch]
+    garments = [Garment.load(garment_path) for garment_path, *_ in batch]
+    moves_wanted = [moves for *_, moves in batch]
     start = time.perf_counter()
     sim = GarmentSim(garments, config=sim_config)
     build_s = time.perf_counter() - start
@@ -204,7 +224,7 @@ def _simulate_batch(
             states[w].append((observation, sim.positions()[w], action, kind))
 
     def next_move(w: int):
-        if moves_made[w] == config.states or sim.diverged[w]:
+        if moves_made[w] == moves_wanted[w] or sim.diverged[w]:
             return None
         moves_made[w] += 1
         rng = rngs[w]
@@ -234,8 +254,8 @@ def _simulate_batch(
     frames = sim.play(next_move, on_settled, lockstep=not config.recycle)
     play_s = time.perf_counter() - start
     if progress is not None:  # moves a diverged world never made
-        progress(sum(config.states - m for m in moves_made))
-    for w, (garment, (_, shard_path)) in enumerate(zip(garments, batch, strict=True)):
+        progress(sum(w - m for w, m in zip(moves_wanted, moves_made, strict=True)))
+    for w, (garment, (_, shard_path, _)) in enumerate(zip(garments, batch, strict=True)):
         observed = states[w]
         Shard(
             garment=garment,

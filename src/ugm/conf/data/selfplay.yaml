@@ -11,6 +11,7 @@ garments:
 # a move is one sample, the flat state is sample 0.
 selfplay:
   states: 20            # moves per garment (the paper: ~20 single-arm pick-and-place moves)
+  held_out_states: null # moves per val / test garment (null: states)
   points: 10000         # observed points per state (top-down partial cloud)
   drop_probability: 0.1 # a move is a drop instead of a pick-and-place
   drop_height: [0.3, 0.6]  # m

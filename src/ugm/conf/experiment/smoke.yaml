@@ -10,7 +10,7 @@ sim:
   settle_frames: 8
 data:
   garments: {train: 3, val: 1, test: 2}
-  selfplay: {states: 1, points: 1200, worlds: 1, workers: 2}
+  selfplay: {states: 1, held_out_states: 2, points: 1200, worlds: 1, workers: 2}
   pairs: {points: 1024, positives: 8, negatives: 32}
   batch_size: 2
   num_workers: 0
