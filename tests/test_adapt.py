@@ -179,13 +179,14 @@ def test_ugm_adapt_end_to_end(smoke_run, adapted, tmp_path):
     assert record["demo"].endswith("2shot.npz") and os.path.isfile(record["demo"])
     assert tuned.hparams["phases"] == ["cd", "co", "c2f"] and tuned.hparams["ablation"] == "full"
     metrics = json.loads((run_dir / "metrics.json").read_text())
-    assert metrics["queries"] == 2 * 2 * 4  # 2 test garments x 2 states x 4 points
+    states = 2 * (cfg.data.selfplay.held_out_states + 1)  # 2 test garments, flat + moves
+    assert metrics["queries"] == states * 4  # 4 points a state
     for method in ("before", "after", "oracle"):
         assert 0 <= metrics[f"{method}/acc_2cm"] <= metrics[f"{method}/acc_5cm"] <= 1
         assert metrics[f"{method}/step1/pick0/mean_error_cm"] >= 0
     assert metrics["oracle/mean_error_cm"] <= metrics["before/mean_error_cm"]
     assert (run_dir / "task_points.png").stat().st_size > 10_000
-    assert "fold.left-right points on 4 held-out test states" in done.stdout + done.stderr
+    assert f"fold.left-right points on {states} held-out test states" in done.stdout + done.stderr
 
     from ugm.report import build_tables, find_runs, read_run
 

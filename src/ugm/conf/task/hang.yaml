@@ -12,4 +12,6 @@ rack:                 # merged into sim.rack (ugm.sim.RackConfig); the rod must 
   rod_length: 1.0
   rod_radius: 0.02
   post_radius: 0.02
-  friction: null      # cloth-rack friction (null: the cloth's, as on the table; ~1 rubber-coated)
+  friction: 2.0       # cloth-rack friction, a non-slip (rubber-coated) rod; null: the cloth's.
+                      # Judged at rest the oracle hangs 7 / 8 tiny tops on it, 4 / 8 at 1.0
+                      # (random 4 / 8 on both; docs/benchmarks.md, issue 11)
