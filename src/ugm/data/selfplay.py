@@ -204,8 +204,9 @@ def _simulate_batch(
     batch: list[tuple[Path, Path, int]], sim_config: dict, config: SelfPlayConfig, *, progress=None
 ) -> dict:
     """Runs self-play on one batch of (garment file, shard file, moves) in one simulator and
-    writes their shards; ``progress(n)`` is told of every n moves done. Returns what it did: ``frames`` simulated,
-    ``moves`` made, ``build_s`` and ``play_s`` (seconds building the simulator, then playing)."""
+    writes their shards; ``progress(n)`` is told of every n moves done. Returns what it did:
+    ``frames`` simulated, ``moves`` made, ``build_s`` and ``play_s`` (seconds building the
+    simulator, then playing)."""
     from ugm.sim import GarmentSim  # imported here: worker processes start from scratch
 
     garments = [Garment.load(garment_path) for garment_path, *_ in batch]
@@ -254,7 +255,7 @@ def _simulate_batch(
     frames = sim.play(next_move, on_settled, lockstep=not config.recycle)
     play_s = time.perf_counter() - start
     if progress is not None:  # moves a diverged world never made
-        progress(sum(w - m for w, m in zip(moves_wanted, moves_made, strict=True)))
+        progress(sum(moves_wanted) - sum(moves_made))
     for w, (garment, (_, shard_path, _)) in enumerate(zip(garments, batch, strict=True)):
         observed = states[w]
         Shard(
