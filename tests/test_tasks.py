@@ -207,13 +207,16 @@ def test_unfold_flings_the_best_scored_pair_and_breaks_ties_by_preference():
         unfold.configure(prefer=["hems"]).choose_pairs(episodes, tied)
 
 
-def test_hang_rest_time_is_checked():
+def test_rest_time_is_checked():
     hang = load_task("hang")
     assert hang.rest_time > 2.5  # tops slide off the rod for 2-2.5 s (docs/benchmarks.md)
     assert hang.configure(rest_time=0.0).rest_time == 0.0
-    for bad in (-1.0, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match="hang rest_time must be a finite number >= 0 s"):
-            hang.configure(rest_time=bad)
+    assert "judged once at rest, at most 4.0 s" in hang.success_rule()
+    for name in ("hang", "unfold", "fold.left-right"):
+        task = load_task(name)
+        for bad in (-1.0, float("nan"), float("inf")):
+            with pytest.raises(ValueError, match=f"task '{name}' rest_time must be a finite"):
+                task.configure(rest_time=bad)
 
 
 def test_episode_file_drops_a_torn_last_line(tmp_path):

@@ -196,6 +196,7 @@ def test_hang_succeeds_only_by_the_demonstrated_point():
     pick = np.stack([q[w][[v]] for w, v in enumerate(by)])  # (2, 1, 3)
     hang = load_task("hang")
     assert all(r.valid for r in hang.act(episodes, 0, pick, None))
+    hang.rest(episodes)  # what the harness does before judging
     neck, hem = hang.judge(episodes)
     assert neck.success, neck.reason
     assert hem.metrics["held"] == 1.0 and hem.metrics["touching_table"] == 0.0, hem.reason

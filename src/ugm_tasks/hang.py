@@ -14,7 +14,6 @@ garment's top point to end within about 0.5 m of the rod.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -40,10 +39,8 @@ class Hang(Task):
         contact_tol: a particle below this height touches the table, m.
         hold_tol: a particle within the rod radius plus this of the rod's axis rests on it, m.
         hang_point_bar: the demonstrated point ends at most this far from the rod's axis, m.
-        rest_time: after the primitive's own settling (``sim.settle_frames``) the judge waits
-            on until the garment is at rest, at most this much longer, s: a garment sliding
-            off the rod is judged once it has fallen (tops slide off for 2-2.5 s), not while it
-            still passes the rod.
+        rest_time: (``Task``'s) here 4 s, so that a garment sliding off the rod is judged
+            once it has fallen (tops slide off for 2-2.5 s), not while it still passes the rod.
     """
 
     clearance: float = 0.15
@@ -61,23 +58,14 @@ class Hang(Task):
         "mean_rest_speed": "rest_speed",
     }
 
-    def __post_init__(self):
-        if not (math.isfinite(self.rest_time) and self.rest_time >= 0.0):
-            raise ValueError(
-                f"hang rest_time must be a finite number >= 0 s, got {self.rest_time!r}"
-            )
-
     def stages(self, category: str) -> tuple[Stage, ...]:
         self.check_category(category)
         return (Stage("pick", {"hang_point": HANG_POINT[category]}),)
 
     def act(self, episodes: Episodes, stage_index: int, points, scores):
-        sim = episodes.sim
-        results = sim.hang(
+        return episodes.sim.hang(
             points[:, :1], clearance=self.clearance, drape=self.drape, active=episodes.active.copy()
         )
-        sim.settle(max_frames=math.ceil(self.rest_time / sim.config.frame_dt))
-        return results
 
     def primitive(
         self, category: str, stage_index: int, points, scores, *, sim_config=None
@@ -97,7 +85,7 @@ class Hang(Task):
         rack = episodes.sim.config.rack
         ends = [np.array((s * rack.rod_length / 2, rack.rod_y, rack.rod_height)) for s in (-1, 1)]
         out = []
-        speeds = [float(np.linalg.norm(v, axis=1).max()) for v in episodes.sim.velocities()]
+        speeds = episodes.rest_speeds()
         for q, garment, speed in zip(
             episodes.sim.positions(), episodes.garments, speeds, strict=True
         ):
@@ -133,9 +121,8 @@ class Hang(Task):
     def success_rule(self) -> str:
         return (
             f"success: no particle below {self.contact_tol} m (the table) and some particle within "
-            f"the rod radius + {self.hold_tol} m of the rod's axis, once at rest after the release "
-            f"(at most {self.rest_time} s beyond the settling), and the demonstrated point within "
-            f"{self.hang_point_bar} m of the rod's axis"
+            f"the rod radius + {self.hold_tol} m of the rod's axis, and the demonstrated point "
+            f"within {self.hang_point_bar} m of the rod's axis; {self.judged_when()}"
         )
 
 

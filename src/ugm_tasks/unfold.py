@@ -64,9 +64,11 @@ class Unfold(Task):
         "mean_coverage": "coverage",
         "mean_initial_coverage": "initial_coverage",
         "mean_flings": "flings",
+        "mean_rest_speed": "rest_speed",
     }
 
     def __post_init__(self):
+        super().__post_init__()
         # one name from the command line (task.params.prefer=bottom_corners) or a list
         prefer = (self.prefer,) if isinstance(self.prefer, str) else tuple(self.prefer)
         object.__setattr__(self, "prefer", prefer)
@@ -160,6 +162,7 @@ class Unfold(Task):
 
     def judge(self, episodes: Episodes) -> list[Outcome]:
         out = []
+        speeds = episodes.rest_speeds()
         for w, c in enumerate(self._coverage(episodes)):
             info = episodes.info[w]
             good = c > self.success_coverage
@@ -170,6 +173,7 @@ class Unfold(Task):
                         "coverage": c,
                         "initial_coverage": info.get("initial_coverage", float("nan")),
                         "flings": float(info.get("flings", 0)),
+                        "rest_speed": speeds[w],  # the fastest particle's speed, m/s
                     },
                     f"final normalised coverage {c:.3f} "
                     f"({'>' if good else '<='} {self.success_coverage}) "
@@ -182,7 +186,7 @@ class Unfold(Task):
         return (
             f"success: final normalised coverage > {self.success_coverage} (SoftGym coverage "
             f"over the flat garment's; at most {self.max_flings} flings, stopping early above "
-            f"{self.stop_coverage}; final state, not the best one)"
+            f"{self.stop_coverage}; final state, not the best one; {self.judged_when()})"
         )
 
     @staticmethod

@@ -61,10 +61,12 @@ class FoldStrategy(Task):
     summary_metrics: ClassVar[dict[str, str]] = {
         "mean_iou": "iou",
         "mean_keypoint_distance": "keypoint_distance",
+        "mean_rest_speed": "rest_speed",
     }
     _FIXED: ClassVar[tuple[str, ...]] = (*Task._FIXED, "steps")
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.steps:
             raise ValueError(f"fold strategy {self.name!r} has no steps")
 
@@ -113,7 +115,7 @@ class FoldStrategy(Task):
             f"success: every point pair the fold brings together (each step's pick and place) "
             f"within {self.keypoint_bar} m, and footprint IoU >= {self.iou_bar} with the target "
             "fold (this strategy with ground-truth keypoints on the same garment laid flat; "
-            "best in-plane rotation or mirror)"
+            f"best in-plane rotation or mirror); {self.judged_when()}"
         )
 
     def judge(self, episodes: Episodes) -> list[Outcome]:
@@ -122,6 +124,7 @@ class FoldStrategy(Task):
         ran = [w for w in range(episodes.world_count) if not episodes.failures[w]]
         targets = dict(zip(ran, self.targets(episodes, ran), strict=True))
         final = episodes.sim.positions()
+        speeds = episodes.rest_speeds()
         out = []
         for w, g in enumerate(episodes.garments):
             if w not in targets:
@@ -147,6 +150,7 @@ class FoldStrategy(Task):
                 "iou": float(iou),
                 "keypoint_distance": float(np.mean(dists)),
                 "max_keypoint_distance": float(max(dists)),
+                "rest_speed": speeds[w],  # the fastest particle's speed when judged, m/s
             }
             out.append(Outcome(bool(close and good), metrics_w, reason))
         return out
@@ -160,9 +164,10 @@ class FoldStrategy(Task):
         from ugm.tasks.policies import OraclePolicy
 
         config = episodes.sim.config
-        spec = json.dumps(
-            [repr(self.steps), sim_key(config), episodes.observe_points], sort_keys=True
-        )
+        spec = [repr(self.steps), sim_key(config), episodes.observe_points]
+        if self.rest_time:  # judged later than the settling: a target of its own
+            spec.append(self.rest_time)
+        spec = json.dumps(spec, sort_keys=True)
         chosen = [episodes.garments[w] for w in worlds]
         digest = hashlib.sha1(spec.encode()).hexdigest()[:10]
         keys = [f"{garment_key(g)}-{digest}" for g in chosen]
@@ -182,6 +187,7 @@ class FoldStrategy(Task):
                 observe_points=episodes.observe_points,
             )
             self.rollout(flat, OraclePolicy())
+            self.rest(flat)
             for w, (key, q) in enumerate(zip(todo, sim.positions(), strict=True)):
                 found[key] = (q, flat.failures[w])
                 if root is not None:

@@ -157,6 +157,7 @@ def _run_batch(cfg, task, policy, episodes, init, options, batch, run_dir) -> li
     sim.frame_callbacks.append(recorder)
     try:
         task.rollout(episodes, policy)
+        task.rest(episodes)
     except Exception as err:
         log.exception("rollout of episodes %s failed", batch)
         for w in np.flatnonzero(episodes.active):

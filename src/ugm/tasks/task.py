@@ -10,6 +10,7 @@ of the garment, or a place between two), which the oracle policy and demonstrati
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
@@ -183,6 +184,11 @@ class Episodes:
     def world_count(self) -> int:
         return self.sim.world_count
 
+    def rest_speeds(self) -> list[float]:
+        """Per world, its fastest particle's speed now, m/s (what a judge reports as
+        ``rest_speed``: how still the garment was when judged)."""
+        return [float(np.linalg.norm(v, axis=1).max()) for v in self.sim.velocities()]
+
     def fail(self, world: int, reason: str) -> None:
         """Marks world ``world``'s episode failed (the first reason is kept) and stops it."""
         if not self.failures[world]:
@@ -248,6 +254,9 @@ class Task:
         init_kinds: initial-state kinds it is evaluated from (see ``ugm.tasks.INIT_KINDS``).
         description: one line for ``ugm-tasks``.
         needs_rack: its simulator needs the hanging rack.
+        rest_time: after the last action the judge waits until every garment is at rest (its
+            particles slower than the simulator's ``settle_speed``), at most this long, s; 0
+            judges the state the last primitive's own settling left (``sim.settle_frames``).
     """
 
     name: str = ""
@@ -255,11 +264,19 @@ class Task:
     init_kinds: tuple[str, ...] = ()
     description: str = ""
     needs_rack: bool = False
+    rest_time: float = 0.0
 
     summary_metrics: ClassVar[dict[str, str]] = {}
     """Summary key -> per-episode metric averaged into it (e.g. ``mean_coverage``)."""
 
     _FIXED: ClassVar[tuple[str, ...]] = ("name", "categories", "init_kinds", "needs_rack")
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rest_time) and self.rest_time >= 0.0):
+            raise ValueError(
+                f"task {self.name!r} rest_time must be a finite number >= 0 s, "
+                f"got {self.rest_time!r}"
+            )
 
     def configure(self, **params) -> Task:
         """A copy with the given settings changed; unknown or fixed names raise ValueError."""
@@ -310,6 +327,20 @@ class Task:
         raise NotImplementedError
 
     # ------------------------------------------------------------------------- shared parts
+    def judged_when(self) -> str:
+        """When :meth:`judge` reads the state, in words (for :meth:`success_rule`)."""
+        if self.rest_time == 0.0:
+            return "judged when the last primitive's settling ends"
+        return f"judged once at rest, at most {self.rest_time} s after the last settling"
+
+    def rest(self, episodes: Episodes) -> int:
+        """Waits after the last action, before :meth:`judge`, until every garment is at rest,
+        at most ``rest_time``; returns the frames stepped (the evaluation harness calls it)."""
+        if self.rest_time == 0.0:
+            return 0
+        sim = episodes.sim
+        return sim.settle(max_frames=math.ceil(self.rest_time / sim.config.frame_dt))
+
     def rollout(self, episodes: Episodes, policy: Policy) -> None:
         """Runs the stages in order: observe, choose, act (tasks with loops override it)."""
         for k, stage in enumerate(self.stages(episodes.category)):
