@@ -265,6 +265,33 @@ def test_a_point_on_a_triangle_is_grasped_with_that_triangle(top):
     assert not far.valid and "from the cloth's surface (bound 0.005 m)" in far.reason
 
 
+def test_a_point_beside_a_heap_is_grasped_with_its_own_sheet(sim, top):
+    """With ``gripper.grasp=sheet`` the gripper holds the sheet its pick point lies on and the
+    layers pinched with it, not the top of a fold that rises beside the point, which is what
+    the default ``topmost`` holds (one particle of the fold, far away on the garment, the
+    picked corner left on the table)."""
+    pinch = GarmentSim([top], config=cpu_config(gripper={"grasp": "sheet"}))
+    q = pinch.positions()[0].astype(np.float64)
+    corner = top.keypoints["left_hem_corner"]
+    flat = top.vertices[:, :2]
+    radius = pinch._grasp_radius(0)
+    far = np.flatnonzero(np.linalg.norm(flat - flat[corner], axis=1) > 0.3)
+    fold = far[:3]  # cloth from elsewhere on the garment, folded over to beside the corner
+    beside = np.array([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.4, 0.4, 0.0]]) * radius
+    q[fold] = q[corner] + beside + [0.0, 0.0, 0.05]  # 5 cm up, within the radius across
+    held = pinch._grasped(0, q, q[corner])
+    assert corner in held
+    assert not set(fold) & set(held.tolist())
+    assert np.all(np.linalg.norm(flat[held] - flat[corner], axis=1) <= radius + 1e-9)
+    assert set(sim._grasped(0, q, q[corner]).tolist()) <= set(fold)  # topmost: the fold only
+    # a flap laid on the cloth is pinched with the layer under it, as topmost takes it
+    stacked = pinch.positions()[0].astype(np.float64)
+    stacked[corner, 2] += 0.006
+    ring = np.flatnonzero(np.linalg.norm(stacked[:, :2] - stacked[corner, :2], axis=1) <= radius)
+    assert set(ring) <= set(pinch._grasped(0, stacked, stacked[corner]).tolist())
+    assert set(ring) <= set(sim._grasped(0, stacked, stacked[corner]).tolist())
+
+
 def test_diverging_world_is_flagged_and_others_go_on(two_worlds):
     sim = two_worlds
     sim.reset()
@@ -368,6 +395,8 @@ def test_config_errors():
         SimConfig.from_dict({"cloth": {"friction_epsilon": 0}})
     with pytest.raises(ValueError, match=r"gripper.fling_lift_tries=1.5 must be an int >= 0"):
         SimConfig.from_dict({"gripper": {"fling_lift_tries": 1.5}})
+    with pytest.raises(ValueError, match=r"gripper.grasp='widest': valid are 'topmost', 'sheet'"):
+        SimConfig.from_dict({"gripper": {"grasp": "widest"}})
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()

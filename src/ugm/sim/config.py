@@ -127,16 +127,28 @@ class ClothConfig:
     air_drag: float = 0.0
 
 
+GRASP_RULES = ("topmost", "sheet")
+
+
 @dataclass(frozen=True)
 class GripperConfig:
     """Kinematic grippers.
 
     Attributes:
-        grasp_radius: particles this close (horizontally) to a pick point are attached, m; on
-            a mesh coarser than this the gripper reaches 1.1 edge lengths, so that a single
-            particle never carries the garment; where none is that close, the triangle the
-            pick point lies on is attached.
-        grasp_depth: of those, the ones within this depth below the topmost are attached, m.
+        grasp: which particles a gripper at a pick point attaches (where none qualifies, the
+            triangle the point lies on):
+
+            - ``"topmost"``: those within ``grasp_radius`` horizontally and within
+              ``grasp_depth`` of the highest of them, as a gripper as wide as the radius
+              would meet first. On a crumpled heap that can be the top of a fold beside the
+              point, far from it on the garment.
+            - ``"sheet"``: the point's own sheet (within ``grasp_radius`` of it both in space
+              and on the garment laid flat) and the layers pinched with it (within the
+              radius horizontally and ``grasp_depth`` of the point's height), as a pinch
+              at the point takes.
+        grasp_radius: the gripper's reach, m; on a mesh coarser than this it reaches 1.1 edge
+            lengths, so that a single particle never carries the garment.
+        grasp_depth: see ``grasp``, m.
         pick_tolerance: a pick point farther than this from the cloth's surface (its nearest
             triangle) is invalid, m.
         speed: gripper travel speed, m/s.
@@ -159,6 +171,7 @@ class GripperConfig:
             hanging length (0.5 centres the laid garment on where it was grasped).
     """
 
+    grasp: str = "topmost"
     grasp_radius: float = 0.025
     grasp_depth: float = 0.012
     pick_tolerance: float = 0.04
@@ -263,6 +276,11 @@ class SimConfig:
             raise ValueError(f"sim config rack.friction={self.rack.friction!r} must be >= 0")
         _check_count("cloth.self_contact_projection_passes", c.self_contact_projection_passes, 0)
         _check_count("gripper.fling_lift_tries", self.gripper.fling_lift_tries, 0)
+        if self.gripper.grasp not in GRASP_RULES:
+            raise ValueError(
+                f"sim config gripper.grasp={self.gripper.grasp!r}: valid are "
+                + ", ".join(repr(v) for v in GRASP_RULES)
+            )
         if c.self_friction_load is not None and not (
             c.self_friction_load >= 0 and (c.self_contact_lists or not c.self_contact)
         ):

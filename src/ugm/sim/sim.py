@@ -991,18 +991,30 @@ class GarmentSim:
         return max(self.config.gripper.grasp_radius, 1.1 * self.garments[w].edge_length)
 
     def _grasped(self, w: int, q: np.ndarray, point: np.ndarray) -> np.ndarray:
-        """Particle ids a gripper at ``point`` attaches in world ``w``: those within the grasp
-        radius horizontally, of the topmost layer there (within ``grasp_depth`` of the highest);
-        where none is that close, the three vertices of the triangle the point lies on (the
-        nearest one). Adding that triangle's far vertices to a full ring pulled the neck of a
-        hung top off the rod (tests/test_sim.py::test_hang_on_the_rack), so it is the fallback."""
-        g = self.config.gripper
-        near = np.flatnonzero(np.linalg.norm(q[:, :2] - point[:2], axis=1) <= self._grasp_radius(w))
-        if len(near) == 0:
-            faces = self.garments[w].faces
-            tri, _, _ = _closest_on_mesh(q, faces, point)
-            return faces[tri].astype(np.int64)
-        return near[q[near, 2] >= q[near, 2].max() - g.grasp_depth].astype(np.int64)
+        """Particle ids a gripper at ``point`` ((3,), m, on the cloth's surface) attaches in
+        world ``w``, by ``gripper.grasp`` (see :class:`~ugm.sim.config.GripperConfig`).
+
+        Where none qualifies, the three vertices of the point's triangle. Adding that
+        triangle's far vertices to a full ring pulled the neck of a hung top off the rod
+        (tests/test_sim.py::test_hang_on_the_rack), so it is the fallback."""
+        g, garment = self.config.gripper, self.garments[w]
+        radius = self._grasp_radius(w)
+        tri, _, bary = _closest_on_mesh(q, garment.faces, point)
+        across = np.linalg.norm(q[:, :2] - point[:2], axis=1) <= radius
+        if g.grasp == "topmost":
+            ids = np.flatnonzero(across)
+            ids = ids[q[ids, 2] >= q[ids, 2].max() - g.grasp_depth] if len(ids) else ids
+        else:  # "sheet": the point's own sheet and the layers pinched with it
+            flat = garment.vertices[:, :2].astype(np.float64)
+            at_flat = bary @ flat[garment.faces[tri]]  # (2,) the point on the garment laid flat
+            own_sheet = (np.linalg.norm(flat - at_flat, axis=1) <= radius) & (
+                np.linalg.norm(q - point, axis=1) <= radius
+            )
+            pinched = across & (np.abs(q[:, 2] - point[2]) <= g.grasp_depth)
+            ids = np.flatnonzero(own_sheet | pinched)
+        if len(ids) == 0:
+            return garment.faces[tri].astype(np.int64)
+        return ids.astype(np.int64)
 
     def _step_frame(self, *, driving: bool = False) -> None:
         """One frame of substeps (grippers driven along their paths when ``driving``), then the

@@ -37,6 +37,7 @@ cloth:
   friction_epsilon: 0.01  # m/s: friction is viscous below this sliding speed (Newton's IPC smoothing)
   air_drag: 0.0        # 1/m: quadratic drag against each triangle's normal (0: none)
 gripper:
+  grasp: topmost       # topmost | sheet (see ugm.sim.config.GripperConfig)
   grasp_radius: 0.025
   grasp_depth: 0.012
   pick_tolerance: 0.04
