@@ -261,9 +261,16 @@ class SimConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"sim config {name}={getattr(self, name)!r} must be > 0")
         c = self.cloth
-        choices = {
-            "self_contact_detection": ("once", "twice", "iterations"),
-            "self_contact_truncation": ("colour", "own_colour", "iteration"),
+        choices = {  # setting: (its value, the valid ones)
+            "cloth.self_contact_detection": (
+                c.self_contact_detection,
+                ("once", "twice", "iterations"),
+            ),
+            "cloth.self_contact_truncation": (
+                c.self_contact_truncation,
+                ("colour", "own_colour", "iteration"),
+            ),
+            "gripper.grasp": (self.gripper.grasp, GRASP_RULES),
         }
         if c.friction < 0 or (c.self_friction is not None and not c.self_friction > 0):
             raise ValueError(
@@ -276,11 +283,6 @@ class SimConfig:
             raise ValueError(f"sim config rack.friction={self.rack.friction!r} must be >= 0")
         _check_count("cloth.self_contact_projection_passes", c.self_contact_projection_passes, 0)
         _check_count("gripper.fling_lift_tries", self.gripper.fling_lift_tries, 0)
-        if self.gripper.grasp not in GRASP_RULES:
-            raise ValueError(
-                f"sim config gripper.grasp={self.gripper.grasp!r}: valid are "
-                + ", ".join(repr(v) for v in GRASP_RULES)
-            )
         if c.self_friction_load is not None and not (
             c.self_friction_load >= 0 and (c.self_contact_lists or not c.self_contact)
         ):
@@ -293,11 +295,10 @@ class SimConfig:
             raise ValueError(
                 f"sim config cloth.friction_epsilon={c.friction_epsilon!r} must be > 0 (m/s)"
             )
-        for name, valid in choices.items():
-            if getattr(c, name) not in valid:
+        for name, (value, valid) in choices.items():
+            if value not in valid:
                 raise ValueError(
-                    f"sim config cloth.{name}={getattr(c, name)!r}: valid are "
-                    + ", ".join(repr(v) for v in valid)
+                    f"sim config {name}={value!r}: valid are " + ", ".join(repr(v) for v in valid)
                 )
         for name in (
             "self_contact_detection_interval",

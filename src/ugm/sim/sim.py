@@ -997,23 +997,25 @@ class GarmentSim:
         Where none qualifies, the three vertices of the point's triangle. Adding that
         triangle's far vertices to a full ring pulled the neck of a hung top off the rod
         (tests/test_sim.py::test_hang_on_the_rack), so it is the fallback."""
-        g, garment = self.config.gripper, self.garments[w]
+        g, faces = self.config.gripper, self.garments[w].faces
         radius = self._grasp_radius(w)
-        tri, _, bary = _closest_on_mesh(q, garment.faces, point)
         across = np.linalg.norm(q[:, :2] - point[:2], axis=1) <= radius
+        tri = None
         if g.grasp == "topmost":
             ids = np.flatnonzero(across)
             ids = ids[q[ids, 2] >= q[ids, 2].max() - g.grasp_depth] if len(ids) else ids
         else:  # "sheet": the point's own sheet and the layers pinched with it
-            flat = garment.vertices[:, :2].astype(np.float64)
-            at_flat = bary @ flat[garment.faces[tri]]  # (2,) the point on the garment laid flat
+            tri, _, bary = _closest_on_mesh(q, faces, point)
+            flat = self.garments[w].vertices[:, :2].astype(np.float64)
+            at_flat = bary @ flat[faces[tri]]  # (2,) the point on the garment laid flat
             own_sheet = (np.linalg.norm(flat - at_flat, axis=1) <= radius) & (
                 np.linalg.norm(q - point, axis=1) <= radius
             )
             pinched = across & (np.abs(q[:, 2] - point[2]) <= g.grasp_depth)
             ids = np.flatnonzero(own_sheet | pinched)
         if len(ids) == 0:
-            return garment.faces[tri].astype(np.int64)
+            tri = _closest_on_mesh(q, faces, point)[0] if tri is None else tri
+            return faces[tri].astype(np.int64)
         return ids.astype(np.int64)
 
     def _step_frame(self, *, driving: bool = False) -> None:
