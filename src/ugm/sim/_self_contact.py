@@ -53,6 +53,7 @@ __all__ = ["ColourContactLists"]
 
 _BUCKET_SLACK = 5  # buckets a record can land in: its (at most 4) distinct colours + "all"
 _CUDA_LANES = 256  # counters per bucket in the sort on a GPU
+_LANE_RUN = 32  # neighbouring threads (a CUDA warp) that count on one lane
 
 
 @wp.struct
@@ -131,9 +132,12 @@ def _sort_records(
 ):
     """One pass over the detection buffers (Newton's layout: a thread group per row); counts
     (and cursors) are (buckets, lanes), a thread's lane fixed by its id, so both passes put a
-    record on the same lane."""
+    record on the same lane. The threads of one warp (``_LANE_RUN``) share a lane, so a lane's
+    entries are runs of neighbouring buffer slots and the launches that walk a bucket read the
+    buffers in runs (with a lane per thread, neighbouring entries lay 64 rows apart: on an
+    H100 every truncation pass over 64 tops took 2.8 ms, against Newton's 0.6)."""
     t_id = wp.tid()
-    lane = t_id % vt_counts.shape[1]
+    lane = (t_id // _LANE_RUN) % vt_counts.shape[1]
     row = t_id // NUM_THREADS_PER_COLLISION_PRIMITIVE
     first = t_id % NUM_THREADS_PER_COLLISION_PRIMITIVE
 
