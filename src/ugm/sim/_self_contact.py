@@ -53,7 +53,7 @@ __all__ = ["ColourContactLists"]
 
 _BUCKET_SLACK = 5  # buckets a record can land in: its (at most 4) distinct colours + "all"
 _CUDA_LANES = 256  # counters per bucket in the sort on a GPU
-_LANE_RUN = 32  # neighbouring threads (a CUDA warp) that count on one lane
+_LANE_RUN = 128  # neighbouring threads (four CUDA warps) that count on one lane
 
 
 @wp.struct
@@ -132,10 +132,11 @@ def _sort_records(
 ):
     """One pass over the detection buffers (Newton's layout: a thread group per row); counts
     (and cursors) are (buckets, lanes), a thread's lane fixed by its id, so both passes put a
-    record on the same lane. The threads of one warp (``_LANE_RUN``) share a lane, so a lane's
+    record on the same lane. ``_LANE_RUN`` neighbouring threads share a lane, so a lane's
     entries are runs of neighbouring buffer slots and the launches that walk a bucket read the
     buffers in runs (with a lane per thread, neighbouring entries lay 64 rows apart: on an
-    H100 every truncation pass over 64 tops took 2.8 ms, against Newton's 0.6)."""
+    H100 a truncation pass over 64 tops took 2.8 ms, against Newton's 0.6; runs of 4, 32 and
+    128 threads: 1.1, 0.63 and 0.57 ms, the sort 1.8, 4.2 and 4.1 ms a detection)."""
     t_id = wp.tid()
     lane = (t_id // _LANE_RUN) % vt_counts.shape[1]
     row = t_id // NUM_THREADS_PER_COLLISION_PRIMITIVE
