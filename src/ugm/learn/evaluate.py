@@ -175,7 +175,8 @@ def learning_curve_picture(curve: list[dict], path: str | os.PathLike) -> Path |
     fig, axes = plt.subplots(1, len(kinds), figsize=(4.5 * len(kinds), 3.4), squeeze=False)
     steps = [point["step"] for point in curve]
     for ax, kind in zip(axes[0], kinds, strict=True):
-        for method, style in (("ours", "-o"), ("geometric", "--"), ("nearest", ":")):
+        # markers on every line: a short run has one validation point, which a bare line hides
+        for method, style in (("ours", "-o"), ("geometric", "--s"), ("nearest", ":^")):
             key = f"{method}/{kind}/mean_error_cm"
             ax.plot(steps, [point.get(key, np.nan) for point in curve], style, label=method)
         ax.set_title(f"{kind} pairs (validation)")
