@@ -397,6 +397,8 @@ def test_config_errors():
         SimConfig.from_dict({"gripper": {"fling_lift_tries": 1.5}})
     with pytest.raises(ValueError, match=r"gripper.grasp='widest': valid are 'topmost', 'sheet'"):
         SimConfig.from_dict({"gripper": {"grasp": "widest"}})
+    with pytest.raises(ValueError, match=r"gripper.fling_reach='far': valid are 'flat', 'hang"):
+        SimConfig.from_dict({"gripper": {"fling_reach": "far"}})
     with pytest.raises(ValueError, match="at least one garment"):
         GarmentSim([])
     assert SimConfig.from_dict({"rack": {}}).rack == RackConfig()
@@ -504,7 +506,15 @@ def test_fling_lifts_swings_and_lays_down_a_crumpled_top(top):
     results = sim.fling(pick)
     assert results[0].valid, results
     m, g = results[0].measured, sim.config.gripper
-    assert set(m) == {"hang_length", "lift_height", "lowest_point", "stretch", "swing_speed"}
+    assert set(m) == {
+        "hang_length",
+        "lift_height",
+        "lowest_point",
+        "stretch",
+        "reach",
+        "swing_speed",
+    }
+    assert m["reach"] == m["hang_length"]  # fling_reach=flat: the swing sized by the flat garment
     assert m["stretch"] == pytest.approx(g.fling_stretch)  # a tiny top fits the arm span
     assert m["hang_length"] + g.fling_clearance <= m["lift_height"] <= g.fling_max_height
     assert 0.0 < m["swing_speed"] <= g.fling_speed

@@ -128,6 +128,7 @@ class ClothConfig:
 
 
 GRASP_RULES = ("topmost", "sheet")
+FLING_REACHES = ("flat", "hanging")
 
 
 @dataclass(frozen=True)
@@ -169,6 +170,11 @@ class GripperConfig:
         fling_forward: forward swing, a fraction of the hanging length.
         fling_back: backward pull while lowering, behind the grasp point, a fraction of the
             hanging length (0.5 centres the laid garment on where it was grasped).
+        fling_reach: the hanging length that sizes the swing's forward and backward travel:
+            ``"flat"``, the farthest flat point from the grasp line (what the lift starts
+            from); ``"hanging"``, as measured once lifted: the grippers' height less the
+            garment's lowest point, so that a garment lifted on (a crumpled one hangs
+            longer than it lies) is laid down along a slope as long as it hangs.
     """
 
     grasp: str = "topmost"
@@ -186,6 +192,7 @@ class GripperConfig:
     fling_max_width: float = 1.4
     fling_forward: float = 0.5
     fling_back: float = 0.5
+    fling_reach: str = "flat"
 
 
 @dataclass(frozen=True)
@@ -271,6 +278,7 @@ class SimConfig:
                 ("colour", "own_colour", "iteration"),
             ),
             "gripper.grasp": (self.gripper.grasp, GRASP_RULES),
+            "gripper.fling_reach": (self.gripper.fling_reach, FLING_REACHES),
         }
         if c.friction < 0 or (c.self_friction is not None and not c.self_friction > 0):
             raise ValueError(

@@ -408,9 +408,10 @@ class GarmentSim:
            point is still below ``fling_clearance`` (a crumpled garment hangs longer than it
            lies flat), lift on by the difference, at most ``fling_lift_tries`` times and to
            ``fling_max_height``;
-        3. fling forward by ``fling_forward`` x the hanging length, towards the side of the
-           grasp line where most of the cloth lay, so that the face that was up stays up;
-        4. pull back by ``fling_back`` x the hanging length while lowering to the table, so the
+        3. fling forward by ``fling_forward`` x the hanging length (``fling_reach``: the flat
+           one, or as measured once lifted), towards the side of the grasp line where most of
+           the cloth lay, so that the face that was up stays up;
+        4. pull back by ``fling_back`` x the same length while lowering to the table, so the
            cloth lays down ahead of the grippers, centred near where it was grasped (lowering
            no further where the carried cloth meets the cloth laid under it, as
            :meth:`pick_place`); release, settle.
@@ -426,8 +427,8 @@ class GarmentSim:
         Returns:
             Per world an :class:`ActionResult` whose ``measured`` holds ``hang_length`` (m),
             ``lift_height`` (m), ``lowest_point`` (the lowest free particle once stretched, m),
-            ``stretch`` (the grippers' distance over the grasped points' flat distance) and
-            ``swing_speed`` (m/s).
+            ``stretch`` (the grippers' distance over the grasped points' flat distance),
+            ``reach`` (the length that sized the swing, m) and ``swing_speed`` (m/s).
         """
         g = self.config.gripper
         pick = self._points(pick, "pick", arms=2)
@@ -459,6 +460,8 @@ class GarmentSim:
         for w in np.flatnonzero(acting):
             plans[w]["lowest_point"] = float(lowest[w])
             plans[w]["lift_height"] = float(raised[w, 0, 2])
+            if g.fling_reach == "hanging":  # the swing sized by how far it hangs now
+                plans[w].update(self._swing(plans[w], raised[w, 0, 2] - lowest[w]))
             for key in ("spread", "forward"):
                 plans[w][key] = [[*p[:2], raised[w, 0, 2]] for p in plans[w][key]]
         spread = np.array([p["spread"] for p in plans])
@@ -469,7 +472,7 @@ class GarmentSim:
         results = self._results(pick, laid, valid, reasons, frames, active=acting)
         for w in np.flatnonzero(acting):
             if results[w].valid:
-                keep = ("hang_length", "lift_height", "lowest_point", "stretch")
+                keep = ("hang_length", "lift_height", "lowest_point", "stretch", "reach")
                 results[w].measured = {k: float(plans[w][k]) for k in keep}
                 results[w].measured["swing_speed"] = float(swing_speed)
         return results
@@ -503,15 +506,28 @@ class GarmentSim:
         ahead = np.array([-axis[1], axis[0]])
         ahead = ahead if ahead @ (q[:, :2].mean(axis=0) - mid) >= 0 else -ahead
         ends = [mid - axis * width / 2, mid + axis * width / 2]
-        low = 2 * self.config.cloth.particle_radius + g.grasp_depth
-        return {
+        plan = {
             "hang_length": hang,
             "lift_height": h,
             "stretch": width / max(flat_width, 1e-9),
             "lifted": [[*pick[k, :2], h] for k in range(2)],
             "spread": [[*ends[k], h] for k in range(2)],
-            "forward": [[*(ends[k] + g.fling_forward * hang * ahead), h] for k in range(2)],
-            "laid": [[*(ends[k] - g.fling_back * hang * ahead), low] for k in range(2)],
+            "ends": ends,
+            "ahead": ahead,
+        }
+        return plan | self._swing(plan, hang)
+
+    def _swing(self, plan: dict, reach: float) -> dict:
+        """A fling plan's swing waypoints ((2, 3) each, m) for a garment hanging ``reach`` m
+        below the grippers: forward by ``fling_forward x reach`` at the lift height, back to
+        ``fling_back x reach`` behind the grasp line at the table; ``reach`` is kept."""
+        g, h = self.config.gripper, plan["lift_height"]
+        ends, ahead = plan["ends"], plan["ahead"]
+        low = 2 * self.config.cloth.particle_radius + g.grasp_depth
+        return {
+            "reach": float(reach),
+            "forward": [[*(ends[k] + g.fling_forward * reach * ahead), h] for k in range(2)],
+            "laid": [[*(ends[k] - g.fling_back * reach * ahead), low] for k in range(2)],
         }
 
     def drop(self, *, height: float = 1.0, seed=0, settle: bool = True) -> list[ActionResult]:

@@ -52,6 +52,7 @@ gripper:
   fling_max_width: 1.4
   fling_forward: 0.5   # forward swing, x the hanging length
   fling_back: 0.5      # pull back while lowering, x the hanging length
+  fling_reach: flat    # flat | hanging: the length that sizes the swing (see GripperConfig)
 rack: null
 camera:
   height: 2.5
