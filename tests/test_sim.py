@@ -83,6 +83,31 @@ def test_drop_crumples_above_the_table(sim):
         assert order.pairs > 0 and order.crossed == 0, f"layers passed through: {order}"
 
 
+def test_detection_when_moved_skips_cloth_at_rest_and_keeps_a_drop_apart(top):
+    """``self_contact_detection=moved``: a flat garment at rest is detected once a substep
+    (before it; its inertial step is far below the budget's share), a dropped one before
+    iterations too (the fall, 2026-12-22: 1.87 a substep against ``twice``'s 2), and the drop
+    ends with its layers in order, above the table."""
+    sim = GarmentSim([top], config=cpu_config(cloth={"self_contact_detection": "moved"}))
+    substeps = sim.config.substeps
+
+    def detections() -> int:
+        return int(sim.solver.detections.numpy()[0])
+
+    start = detections()
+    sim.step(2)
+    assert detections() - start == 2 * substeps
+    start = detections()
+    results = sim.drop(height=1.0, seed=3)
+    assert results[0].valid, results
+    assert detections() - start > results[0].frames * substeps
+    q = sim.positions()[0]
+    assert q[:, 2].min() > -sim.config.cloth.particle_radius, "a particle sank into the table"
+    order = metrics.layer_order(top, q, exclude=sim.held_particles()[0])
+    assert order.pairs > 0 and order.crossed == 0, f"layers passed through: {order}"
+    assert not sim.diverged.any()
+
+
 def test_layer_order_check_sees_layers_pass_without_self_contact(top):
     """The check of the drop above can fail: without self-contact a drop lets the layers pass
     through each other (16 of the 28 pairs checked crossed after this one, 2026-12-16)."""
@@ -385,6 +410,8 @@ def test_config_errors():
         SimConfig(fps=0)
     with pytest.raises(ValueError, match=r"self_contact_detection='sometimes'.*'twice'"):
         SimConfig.from_dict({"cloth": {"self_contact_detection": "sometimes"}})
+    with pytest.raises(ValueError, match=r"self_contact_redetect=0 must be in \(0, 1\]"):
+        SimConfig.from_dict({"cloth": {"self_contact_redetect": 0}})
     with pytest.raises(ValueError, match=r"self_contact_truncation='never'.*'iteration'"):
         SimConfig.from_dict({"cloth": {"self_contact_truncation": "never"}})
     with pytest.raises(ValueError, match="self_contact_edge_buffer=0 must be an int >= 1"):

@@ -23,9 +23,18 @@ they run:
   clamp to the isotropic motion bound (so nothing leaves the detection radius) and publish
   their positions to the next colour. Within an iteration a colour may see an earlier
   colour's positions before their truncation.
+
+With ``redetect_fraction`` (Newton's ``ITERATIONS`` schedule) a detection due before an
+iteration runs only where some particle's step since the last detection is longer than that
+share of the truncation's isotropic bound (``wp.capture_if`` on a flag one launch sets). A
+skipped detection keeps the reference and the pairs of the last one, as between any two of
+Newton's detections: every particle stays within the bound of where it was detected, so a
+pair farther apart than the query radius there cannot meet.
 """
 
 from __future__ import annotations
+
+import functools
 
 import newton
 import warp as wp
@@ -48,6 +57,23 @@ __all__ = ["TRUNCATION_SCHEDULES", "TruncatingVBD"]
 TRUNCATION_SCHEDULES = ("colour", "own_colour", "iteration")
 
 
+@wp.kernel
+def _flag_moved_beyond(
+    displacements: wp.array(dtype=wp.vec3),  # (P,) step since the last detection, sim units
+    limit_squared: float,
+    moved: wp.array(dtype=wp.int32),  # (1,) set to 1 where a step is longer than the limit
+):
+    particle = wp.tid()
+    step = displacements[particle]
+    if wp.dot(step, step) > limit_squared:
+        moved[0] = 1
+
+
+@wp.kernel
+def _count_detection(detections: wp.array(dtype=wp.int32)):
+    detections[0] = detections[0] + 1
+
+
 class TruncatingVBD(newton.solvers.SolverVBD):
     """``SolverVBD`` whose self-contact runs on per-colour contact lists (``contact_lists``) and
     whose truncation runs on ``truncation`` (one of ``TRUNCATION_SCHEDULES``; see the module
@@ -56,8 +82,12 @@ class TruncatingVBD(newton.solvers.SolverVBD):
     and with ``floor_z`` (sim units) the table's plane at that height truncated against too;
     with ``friction_load_cap`` (sim force units per unit of mass, e.g. 3 x gravity) each
     self-contact's friction uses a normal force of at most that times its vertex's mass
-    (``ugm.sim._self_contact._friction_mu``; needs the listed force launch); other arguments
-    are SolverVBD's."""
+    (``ugm.sim._self_contact._friction_mu``; needs the listed force launch); with
+    ``redetect_fraction`` (0 < x <= 1, Newton's ``ITERATIONS`` self-contact schedule) the
+    detections before iterations run only where a particle has used more than that share of
+    its motion budget (see the module docstring); other arguments are SolverVBD's.
+
+    ``detections`` ((1,) int32) counts the self-contact detections run."""
 
     def __init__(
         self,
@@ -68,6 +98,7 @@ class TruncatingVBD(newton.solvers.SolverVBD):
         projection_passes: int = 0,
         floor_z: float | None = None,
         friction_load_cap: float | None = None,
+        redetect_fraction: float | None = None,
         **kwargs,
     ):
         if truncation not in TRUNCATION_SCHEDULES:
@@ -126,6 +157,18 @@ class TruncatingVBD(newton.solvers.SolverVBD):
                 "lists (contact_lists=True, a garment scene) and a value >= 0"
             )
         self.friction_load_cap = -1.0 if friction_load_cap is None else friction_load_cap
+        if redetect_fraction is not None and not (
+            0 < redetect_fraction <= 1
+            and self._resolve_self_contact_schedule()[0]
+            == newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS
+        ):
+            raise ValueError(
+                f"redetect_fraction={redetect_fraction!r} must be in (0, 1] and needs the "
+                "ITERATIONS self-contact schedule"
+            )
+        self.redetect_fraction = redetect_fraction
+        self._moved = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self.detections = wp.zeros(1, dtype=wp.int32, device=self.device)
 
     def _set_ring_filter(self, pipeline) -> None:
         detector = (
@@ -144,10 +187,42 @@ class TruncatingVBD(newton.solvers.SolverVBD):
 
     def _collision_detection_penetration_free(self, current_state, **kwargs):
         super()._collision_detection_penetration_free(current_state, **kwargs)
+        wp.launch(_count_detection, dim=1, inputs=[self.detections], device=self.device)
         if self.contact_lists is not None:
             self.contact_lists.build(
                 current_state.particle_q, self.model.tri_indices, self.model.edge_indices
             )
+
+    def _mid_step_detection(self, state_in, state_out, contacts, dt, *, rigid_due, soft_due, **kw):
+        if not (soft_due and self.redetect_fraction is not None):
+            return super()._mid_step_detection(
+                state_in, state_out, contacts, dt, rigid_due=rigid_due, soft_due=soft_due, **kw
+            )
+        if rigid_due:  # the table's and rack's contacts, unconditionally
+            super()._mid_step_detection(
+                state_in, state_out, contacts, dt, rigid_due=True, soft_due=False, **kw
+            )
+        bound = self._self_contact_query_radius * self.dat_conservative_bound_relaxation * 0.5
+        self._moved.zero_()
+        wp.launch(
+            _flag_moved_beyond,
+            dim=self.model.particle_count,
+            inputs=[self.particle_displacements, (self.redetect_fraction * bound) ** 2],
+            outputs=[self._moved],
+            device=self.device,
+        )
+        detect = functools.partial(
+            super()._mid_step_detection,
+            state_in,
+            state_out,
+            contacts,
+            dt,
+            rigid_due=False,
+            soft_due=True,
+            **kw,
+        )
+        wp.capture_if(self._moved, on_true=detect)
+        return None
 
     def _solve_particle_iteration(self, state_in, state_out, contacts, dt):
         self._color = 0

@@ -227,11 +227,13 @@ def bench(
         save_npz(
             save_state.format(worlds=worlds), arrays | {f"held_{w}": h for w, h in enumerate(held)}
         )
+    detections = int(sim.solver.detections.numpy()[0])
     start = time.perf_counter()
     sim.step(frames)
     wp.synchronize_device(device)
     seconds = time.perf_counter() - start
     frame_ms = 1e3 * seconds / frames
+    detections = int(sim.solver.detections.numpy()[0]) - detections
     # the per-kernel table of one more frame, stepped without a CUDA graph
     use_graphs, sim._use_graphs = sim._use_graphs, False
     start = time.perf_counter()
@@ -258,6 +260,7 @@ def bench(
         **_contact_counts(sim),
         "frame_ms": frame_ms,
         "substep_ms": frame_ms / cfg.substeps,
+        "detections_per_substep": detections / (frames * cfg.substeps),
         "frames_per_s": 1e3 / frame_ms,
         "ms_per_60th_s": frame_ms * cfg.fps / 60.0,
         "profiled_frame_ms": profiled_ms,
@@ -289,7 +292,8 @@ def _print_row(row: dict) -> None:
         f"{row['fps']:g} fps x {row['substeps']} substeps x {row['iterations']} iterations, "
         f"{row['colors']} colours, self-contact {cloth['self_contact']} "
         f"(margin {cloth['self_contact_margin']} m, gap {cloth['self_contact_gap']} m, "
-        f"detection {cloth['self_contact_detection']})"
+        f"detection {cloth['self_contact_detection']}, "
+        f"{row['detections_per_substep']:.2f} a substep)"
     )
     samples = (
         f", {row['samples_per_s']:.3f} samples/s ({row['sample_frames']} frames, "

@@ -37,11 +37,21 @@ class ClothConfig:
             (before and after the solver's initialisation, Newton's default), ``"once"``
             (before it; seen to leave a tangled garment pinned in mid-air after a fling) or
             ``"iterations"`` (before it, then before every
-            ``self_contact_detection_interval``-th VBD iteration). Each detection resets the
-            motion budget of the truncation (0.42 x (margin + gap) per particle), so more
-            detections let the cloth move farther per substep, at their cost.
+            ``self_contact_detection_interval``-th VBD iteration) or ``"moved"`` (before it,
+            then before every ``self_contact_detection_interval``-th iteration only where some
+            particle has used more than ``self_contact_redetect`` of its motion budget since
+            the last detection: cloth at rest or moving slowly is detected once a substep,
+            fast cloth as often as it needs; on a GPU this mode steps without a CUDA graph).
+            Each detection resets the motion budget of the truncation (0.42 x (margin + gap)
+            per particle), so more detections let the cloth move farther per substep, at
+            their cost.
         self_contact_detection_interval: for ``"iterations"``: detect before iterations k,
-            2k, ... (k this value, >= 1).
+            2k, ... (k this value, >= 1); for ``"moved"``: where it may detect.
+        self_contact_redetect: for ``"moved"``: the share of the motion budget (0 < x <= 1)
+            some particle must have used since the last detection for the next one to run.
+            Undetected pairs stay apart either way (each particle's step from its last
+            detection stays within the budget); a small share keeps a fast particle from
+            running into its budget in the iterations before the next check.
         self_contact_truncation: when the penetration-free truncation runs within an
             iteration (``ugm.sim._vbd``): ``"colour"`` (after every colour over every contact,
             Newton's own), ``"own_colour"`` (after every colour over the contacts that colour
@@ -110,6 +120,7 @@ class ClothConfig:
     self_contact_gap: float = 0.012
     self_contact_detection: str = "twice"
     self_contact_detection_interval: int = 1
+    self_contact_redetect: float = 0.5
     self_contact_truncation: str = "colour"
     self_contact_projection_passes: int = 0
     self_contact_table_plane: bool = True
@@ -127,6 +138,7 @@ class ClothConfig:
     air_drag: float = 0.0
 
 
+SELF_CONTACT_DETECTIONS = ("once", "twice", "iterations", "moved")
 GRASP_RULES = ("topmost", "sheet")
 FLING_REACHES = ("flat", "hanging")
 
@@ -271,7 +283,7 @@ class SimConfig:
         choices = {  # setting: (its value, the valid ones)
             "cloth.self_contact_detection": (
                 c.self_contact_detection,
-                ("once", "twice", "iterations"),
+                SELF_CONTACT_DETECTIONS,
             ),
             "cloth.self_contact_truncation": (
                 c.self_contact_truncation,
@@ -324,6 +336,11 @@ class SimConfig:
                 raise ValueError(
                     f"sim config cloth.{name}={getattr(c, name)!r} must be true or false"
                 )
+        if not 0 < c.self_contact_redetect <= 1:
+            raise ValueError(
+                f"sim config cloth.self_contact_redetect={c.self_contact_redetect!r} must be "
+                "in (0, 1] (a share of the motion budget)"
+            )
         if c.self_contact_gap < 0:
             raise ValueError(
                 f"sim config cloth.self_contact_gap={c.self_contact_gap!r} must be >= 0"

@@ -35,6 +35,7 @@ _DETECTION = {  # when in a step self-contact detection runs
     "once": newton.solvers.SolverBase.CollisionFrequencyType.PRE_INIT,
     "twice": newton.solvers.SolverBase.CollisionFrequencyType.PRE_POST_INIT,
     "iterations": newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS,
+    "moved": newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS,  # and only if moved
 }
 GRAVITY = 9.81  # m/s^2, along -z
 _MAX_ARMS = 2
@@ -211,6 +212,9 @@ class GarmentSim:
             collision_pipeline=pipeline,
             collision_frequency_type={_SELF_CONTACT: _DETECTION[c.self_contact_detection]},
             collision_frequency={_SELF_CONTACT: c.self_contact_detection_interval},
+            redetect_fraction=(
+                c.self_contact_redetect if c.self_contact_detection == "moved" else None
+            ),
         )
         self._state_0, self._state_1 = self.model.state(), self.model.state()
         self._control = self.model.control()
@@ -238,9 +242,14 @@ class GarmentSim:
         self._stop_on_cloth = np.zeros(self.world_count, dtype=bool)  # (W,) see _hold_above_cloth
         # On a GPU one frame of substeps is captured once as a CUDA graph and replayed (every
         # array it touches keeps its address); with an odd substep count the state swap would
-        # not line up, so such a config steps without a graph.
+        # not line up, so such a config steps without a graph; nor does detection "moved",
+        # whose conditional detections are not captured (not measured on a GPU yet).
         self._graphs: dict[bool, object] = {}
-        self._use_graphs = wp.get_device(self.device).is_cuda and cfg.substeps % 2 == 0
+        self._use_graphs = (
+            wp.get_device(self.device).is_cuda
+            and cfg.substeps % 2 == 0
+            and c.self_contact_detection != "moved"
+        )
         self.diverged = np.zeros(self.world_count, dtype=bool)
         self._speeds = np.zeros(self.world_count)  # largest particle speed per world, m/s
         self._diverged_reason = [""] * self.world_count

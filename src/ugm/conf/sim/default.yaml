@@ -19,8 +19,9 @@ cloth:
   self_contact: true
   self_contact_margin: 0.003
   self_contact_gap: 0.012
-  self_contact_detection: twice     # once | twice | iterations (then every ..._interval-th)
+  self_contact_detection: twice     # once | twice | iterations | moved (then every ..._interval-th)
   self_contact_detection_interval: 1
+  self_contact_redetect: 0.5        # moved: detect once a particle used this share of its budget
   self_contact_truncation: colour   # colour (Newton's) | own_colour | iteration
   self_contact_projection_passes: 0 # pushes of crossing steps back along contact normals
   self_contact_table_plane: true    # the table as a truncation plane too
