@@ -8,12 +8,13 @@
 #   JOBS=lists bash tools/gpu_sim_job.sh; JOBS="newton own_colour" bash tools/gpu_sim_job.sh
 #   JOBS=selfplay bash tools/gpu_sim_job.sh  # self-play samples/s only (ugm.data.bench)
 #   JOBS=audit bash tools/gpu_sim_job.sh     # make audit-sim on 64 default tops
+#   JOBS="lists moved fast_moved fast_moved_gap4 audit_moved" bash tools/gpu_sim_job.sh
 #     # (the others start from the states lists saved: the default settings' drop)
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
 WORLDS=${WORLDS:-1 64}
-JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 selfplay audit} "
+JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 moved fast_moved fast_moved_gap4 selfplay audit} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
@@ -36,6 +37,16 @@ bench fast_once --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds
 bench fast_load3 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
   cloth.self_friction_load=3
+# detection only where the cloth moved (no CUDA graph in this mode), and with it a small gap,
+# whose motion budget the extra detections give back where the cloth moves fast
+bench moved --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+  --set cloth.self_contact_detection=moved
+bench fast_moved --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  cloth.self_contact_detection=moved
+bench fast_moved_gap4 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  cloth.self_contact_detection=moved cloth.self_contact_gap=0.004
 # self-play samples/s, recycling worlds against lockstep: gpu_quick's data (52 tiny tops, the
 # light physics) and the default physics on default tops
 if [[ $JOBS == *" selfplay "* ]]; then
@@ -51,5 +62,10 @@ if [[ $JOBS == *" audit "* ]]; then
   python3 -m ugm.sim.audit --device cuda:0 --worlds ${AUDIT_WORLDS:-64} --out $OUT/audit.json \
     --png $OUT/audit.png > $OUT/audit.log 2>&1
   echo "audit: rc=$?" >> $OUT/gpu.txt
+fi
+if [[ $JOBS == *" audit_moved "* ]]; then
+  python3 -m ugm.sim.audit --device cuda:0 --worlds ${AUDIT_WORLDS:-64} --out $OUT/audit_moved.json \
+    --set cloth.self_contact_detection=moved > $OUT/audit_moved.log 2>&1
+  echo "audit_moved: rc=$?" >> $OUT/gpu.txt
 fi
 cat $OUT/gpu.txt
