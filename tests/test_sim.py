@@ -410,8 +410,9 @@ def test_config_errors():
         SimConfig(fps=0)
     with pytest.raises(ValueError, match=r"self_contact_detection='sometimes'.*'twice'"):
         SimConfig.from_dict({"cloth": {"self_contact_detection": "sometimes"}})
-    with pytest.raises(ValueError, match=r"self_contact_redetect=0 must be in \(0, 1\]"):
-        SimConfig.from_dict({"cloth": {"self_contact_redetect": 0}})
+    for share in (0, 1):
+        with pytest.raises(ValueError, match=rf"self_contact_redetect={share} must be in \(0, 1\)"):
+            SimConfig.from_dict({"cloth": {"self_contact_redetect": share}})
     with pytest.raises(ValueError, match=r"self_contact_truncation='never'.*'iteration'"):
         SimConfig.from_dict({"cloth": {"self_contact_truncation": "never"}})
     with pytest.raises(ValueError, match="self_contact_edge_buffer=0 must be an int >= 1"):

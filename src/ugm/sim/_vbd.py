@@ -83,7 +83,7 @@ class TruncatingVBD(newton.solvers.SolverVBD):
     with ``friction_load_cap`` (sim force units per unit of mass, e.g. 3 x gravity) each
     self-contact's friction uses a normal force of at most that times its vertex's mass
     (``ugm.sim._self_contact._friction_mu``; needs the listed force launch); with
-    ``redetect_fraction`` (0 < x <= 1, Newton's ``ITERATIONS`` self-contact schedule) the
+    ``redetect_fraction`` (0 < x < 1, Newton's ``ITERATIONS`` self-contact schedule) the
     detections before iterations run only where a particle has used more than that share of
     its motion budget (see the module docstring); other arguments are SolverVBD's.
 
@@ -158,12 +158,12 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             )
         self.friction_load_cap = -1.0 if friction_load_cap is None else friction_load_cap
         if redetect_fraction is not None and not (
-            0 < redetect_fraction <= 1
+            0 < redetect_fraction < 1
             and self._resolve_self_contact_schedule()[0]
             == newton.solvers.SolverBase.CollisionFrequencyType.ITERATIONS
         ):
             raise ValueError(
-                f"redetect_fraction={redetect_fraction!r} must be in (0, 1] and needs the "
+                f"redetect_fraction={redetect_fraction!r} must be in (0, 1) and needs the "
                 "ITERATIONS self-contact schedule"
             )
         self.redetect_fraction = redetect_fraction

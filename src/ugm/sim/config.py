@@ -47,8 +47,9 @@ class ClothConfig:
             their cost.
         self_contact_detection_interval: for ``"iterations"``: detect before iterations k,
             2k, ... (k this value, >= 1); for ``"moved"``: where it may detect.
-        self_contact_redetect: for ``"moved"``: the share of the motion budget (0 < x <= 1)
-            some particle must have used since the last detection for the next one to run.
+        self_contact_redetect: for ``"moved"``: the share of the motion budget (0 < x < 1)
+            some particle must have used since the last detection for the next one to run
+            (at 1 none would: the truncation stops every step at its budget, so ``"once"``).
             Undetected pairs stay apart either way (each particle's step from its last
             detection stays within the budget); a small share keeps a fast particle from
             running into its budget in the iterations before the next check.
@@ -336,10 +337,10 @@ class SimConfig:
                 raise ValueError(
                     f"sim config cloth.{name}={getattr(c, name)!r} must be true or false"
                 )
-        if not 0 < c.self_contact_redetect <= 1:
+        if not 0 < c.self_contact_redetect < 1:
             raise ValueError(
                 f"sim config cloth.self_contact_redetect={c.self_contact_redetect!r} must be "
-                "in (0, 1] (a share of the motion budget)"
+                "in (0, 1) (a share of the motion budget; at 1 no step would reach it)"
             )
         if c.self_contact_gap < 0:
             raise ValueError(
