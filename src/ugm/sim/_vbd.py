@@ -193,6 +193,12 @@ class TruncatingVBD(newton.solvers.SolverVBD):
                 current_state.particle_q, self.model.tri_indices, self.model.edge_indices
             )
 
+    @property
+    def _motion_bound(self) -> float:
+        """How far a particle may move from where it was last detected (the truncation's
+        isotropic bound, 0.425 x the query radius with Newton's relaxation), sim units."""
+        return self._self_contact_query_radius * self.dat_conservative_bound_relaxation * 0.5
+
     def _mid_step_detection(self, state_in, state_out, contacts, dt, *, rigid_due, soft_due, **kw):
         if not (soft_due and self.redetect_fraction is not None):
             return super()._mid_step_detection(
@@ -202,12 +208,14 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             super()._mid_step_detection(
                 state_in, state_out, contacts, dt, rigid_due=True, soft_due=False, **kw
             )
-        bound = self._self_contact_query_radius * self.dat_conservative_bound_relaxation * 0.5
         self._moved.zero_()
         wp.launch(
             _flag_moved_beyond,
             dim=self.model.particle_count,
-            inputs=[self.particle_displacements, (self.redetect_fraction * bound) ** 2],
+            inputs=[
+                self.particle_displacements,
+                (self.redetect_fraction * self._motion_bound) ** 2,
+            ],
             outputs=[self._moved],
             device=self.device,
         )
@@ -361,7 +369,7 @@ class TruncatingVBD(newton.solvers.SolverVBD):
             self._color += 1
         if not self.particle_enable_self_contact or self.rigid_soft_enable_dat:
             return super()._penetration_free_truncation(state, contacts)
-        bound = self._self_contact_query_radius * self.dat_conservative_bound_relaxation * 0.5
+        bound = self._motion_bound
         lists = self.contact_lists
         if color < 0 or self.truncation == "colour":
             if lists is None:  # Newton's own full pass
