@@ -201,6 +201,12 @@ def test_pair_dataset_and_datamodule(smoke_shards):
     batch = next(iter(module.train_dataloader()))
     assert batch["points_a"].shape == (2, 512, 3) and batch["points_a"].dtype == torch.float32
     assert (batch["kind"] == DEFORM).all() and batch["same_garment"].all()
+    # a pair says whether one of its clouds is the flat state (state 0)
+    shard, rng = smoke_shards.load("val")[0], np.random.default_rng(0)
+    assert shard.num_states >= 3
+    for states, from_flat in (((0, 2), True), ((2, 0), True), ((1, 2), False)):
+        views = [view(shard, state, 512, rng) for state in states]
+        assert make_pair(*views, DEFORM, config, rng)["from_flat"] == from_flat
     with pytest.raises(ValueError, match="pair kinds"):
         PairDataset(smoke_shards.load("train"), config, length=1, kinds=("pose",))
     with pytest.raises(ValueError, match=r"pairs\.points"):

@@ -249,3 +249,31 @@ def test_wandb_logger_stays_offline_after_another_run_in_the_process(tmp_path):
         assert logger.experiment.settings.mode == "offline"
     finally:
         logger.experiment.finish()
+
+
+def test_deform_errors_are_split_by_whether_a_cloud_is_flat():
+    from ugm.data.pairs import DEFORM, OBJECT
+    from ugm.learn.correspondence import match_errors, summarize
+
+    # three pairs of 4 points on a line 1 cm apart: deform from flat, deform between two moved
+    # states, object; each predicts one point further along than its truth (index 0 -> 1)
+    flat = torch.tensor([[i * 0.01, 0.0, 0.0] for i in range(4)]).expand(3, 4, 3)
+    batch = {
+        "flat_b": flat,
+        "positive_b": torch.zeros(3, 1, dtype=torch.int64),
+        "positive_valid": torch.ones(3, 1, dtype=torch.bool),
+        "kind": torch.tensor([DEFORM, DEFORM, OBJECT]),
+        "from_flat": torch.tensor([True, False, False]),
+    }
+    predicted = torch.tensor([[1], [2], [3]])  # errors 1, 2 and 3 cm
+    errors, kinds = match_errors(predicted, batch)
+    metrics = summarize(errors.numpy(), kinds.numpy())
+    assert metrics["deform_from_flat/mean_error_cm"] == pytest.approx(1.0)
+    assert metrics["deform_moved/mean_error_cm"] == pytest.approx(2.0)
+    assert metrics["deform/mean_error_cm"] == pytest.approx(1.5)
+    assert metrics["object/mean_error_cm"] == pytest.approx(3.0)
+    assert metrics["all/queries"] == 3 and metrics["deform/queries"] == 2
+    # a batch without the flag (functional pairs) keeps its kinds
+    del batch["from_flat"]
+    metrics = summarize(*(t.numpy() for t in match_errors(predicted, batch)))
+    assert metrics["deform_from_flat/queries"] == 2 and "deform_moved/queries" not in metrics

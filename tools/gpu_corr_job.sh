@@ -50,7 +50,7 @@ for meth in ("ours", "geometric", "nearest", "untrained"):
     print(f"  {label} {meth} " + " ".join(
         f"{k}={m.get(f'{meth}/{k}/mean_error_cm', float('nan')):.2f}/{m.get(f'{meth}/{k}/median_error_cm', float('nan')):.2f}cm"
         f"@5={100*m.get(f'{meth}/{k}/acc_5cm', float('nan')):.0f}%"
-        for k in ("deform", "object", "object_dense")))
+        for k in ("deform", "deform_from_flat", "deform_moved", "object", "object_dense")))
 PY
 }
 

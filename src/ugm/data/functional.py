@@ -136,4 +136,5 @@ class FunctionalPairs(torch.utils.data.Dataset):
             "negative_b": negative_b,  # (P, M)
             "kind": np.int64(FUNCTIONAL),
             "same_garment": np.bool_(False),
+            "from_flat": np.bool_(False),
         }

@@ -232,6 +232,7 @@ def make_pair(a: View, b: View, kind: int, config: PairConfig, rng: np.random.Ge
         "negative_b": far_negatives(b.flat, pos_b, M, config.negative_radius, rng),  # (P, M)
         "kind": np.int64(kind),
         "same_garment": np.bool_(a.shard is b.shard),
+        "from_flat": np.bool_(min(a.state, b.state) == 0),  # one cloud is the flat state
     }
 
 

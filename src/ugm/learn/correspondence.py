@@ -5,7 +5,10 @@ point of cloud b; its error is the distance from the prediction to the true matc
 the target garment in its flat state. Pair kinds: ``deform`` and ``object`` (the pairs'
 positives: same place of one garment, skeleton points of two) and ``object_dense`` (any point
 of a cross-object pair whose template place is seen in the other cloud: its true match is the
-point of b nearest to it in template coordinates).
+point of b nearest to it in template coordinates). ``deform`` is also reported in two parts:
+``deform_from_flat`` (one of the two clouds is the garment's flat state) and ``deform_moved``
+(both are states after moves), whose difficulty differs, so that a split whose garments have
+one move each (every deform pair from flat) compares with one whose garments have several.
 
 Baselines: ``geometric`` (nearest point after centring and scaling both clouds) and ``nearest``
 (nearest point in raw metric coordinates, no centring or scaling).
@@ -19,9 +22,19 @@ import torch
 from ugm.data.pairs import DEFORM, OBJECT
 from ugm.models import normalize_cloud
 
-OBJECT_DENSE = 3  # not a pair kind (FUNCTIONAL is 2): dense queries from cross-object pairs
-KIND_NAMES = {DEFORM: "deform", OBJECT: "object", OBJECT_DENSE: "object_dense"}
-SUMMARY_KINDS = (DEFORM, OBJECT)  # what "all" averages over (each query counted once)
+# Query labels beyond the pair kinds (FUNCTIONAL is 2): dense queries from cross-object pairs,
+# and the queries of deform pairs whose two clouds are both moved states (DEFORM: one is flat).
+OBJECT_DENSE = 3
+DEFORM_MOVED = 4
+# Reported groups of query labels; "all" counts each positive once (no dense queries).
+GROUPS = {
+    "deform": (DEFORM, DEFORM_MOVED),
+    "deform_from_flat": (DEFORM,),
+    "deform_moved": (DEFORM_MOVED,),
+    "object": (OBJECT,),
+    "object_dense": (OBJECT_DENSE,),
+    "all": (DEFORM, DEFORM_MOVED, OBJECT),
+}
 DENSE_TEMPLATE_TOLERANCE = 0.03  # template units (~1 cm): a dense query's place is seen in b
 
 
@@ -72,12 +85,17 @@ def dense_object_queries(
 
 
 def match_errors(predicted_b, batch: dict, truth_b=None, valid=None, kind=None):
-    """Errors (Q,) in metres on the target's flat garment and the kind (Q,) of every valid
+    """Errors (Q,) in metres on the target's flat garment and the label (Q,) of every valid
     query of the batch; ``predicted_b`` is (B, P). By default the queries are the batch's
-    positives; ``truth_b`` and ``valid`` (B, P) give others, all of kind ``kind``."""
+    positives, labelled by their pair's kind (``DEFORM_MOVED`` for a deform pair without its
+    flat state); ``truth_b`` and ``valid`` (B, P) give others, all labelled ``kind``."""
     if truth_b is None:
         truth_b, valid = batch["positive_b"], batch["positive_valid"]
-        kinds = batch["kind"][:, None].expand_as(valid)
+        labels = batch["kind"]  # (B,)
+        if "from_flat" in batch:
+            moved = (labels == DEFORM) & ~batch["from_flat"]
+            labels = torch.where(moved, torch.full_like(labels, DEFORM_MOVED), labels)
+        kinds = labels[:, None].expand_as(valid)
     else:
         kinds = torch.full_like(truth_b, kind)
     truth = _gather(batch["flat_b"], truth_b)  # (B, P, 3)
@@ -118,12 +136,11 @@ def batch_errors(
 
 
 def summarize(errors: np.ndarray, kinds: np.ndarray, prefix: str = "") -> dict[str, float]:
-    """Mean and median error (cm) and the share within 2 cm and 5 cm, per kind and over all
-    (``deform`` and ``object``)."""
+    """Mean and median error (cm), the share within 2 cm and 5 cm and the query count of each of
+    ``GROUPS`` that has queries; ``errors`` (Q,) m, ``kinds`` (Q,) query labels."""
     out = {}
-    groups = {name: kinds == kind for kind, name in KIND_NAMES.items()}
-    groups["all"] = np.isin(kinds, SUMMARY_KINDS)
-    for name, keep in groups.items():
+    for name, labels in GROUPS.items():
+        keep = np.isin(kinds, labels)
         if keep.any():
             e = errors[keep]
             out[f"{prefix}{name}/mean_error_cm"] = float(100 * e.mean())

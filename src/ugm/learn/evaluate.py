@@ -6,8 +6,10 @@ Methods: ``ours`` (the checkpoint), ``untrained`` (the same network, freshly ini
 ``geometric`` (nearest neighbour after centring and scaling both clouds) and ``nearest``
 (nearest neighbour in raw metric coordinates). Pair kinds: ``deform`` (one garment, two
 states), ``object`` (skeleton points of two garments) and ``object_dense`` (any point of a
-cross-object pair, its truth through the template frame). Error: distance from the predicted
-to the true match on the target garment's flat state; mean and median.
+cross-object pair, its truth through the template frame); ``deform`` also in its two parts,
+``deform_from_flat`` (one cloud is the flat state) and ``deform_moved`` (two moved states).
+Error: distance from the predicted to the true match on the target garment's flat state; mean
+and median.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from ugm.models import PointNet2
 
 log = logging.getLogger("ugm.learn")
 METHODS = ("ours", "untrained", *BASELINES)
-KINDS = ("deform", "object", "object_dense", "all")
+KINDS = ("deform", "deform_from_flat", "deform_moved", "object", "object_dense", "all")
 DENSE_QUERIES = 64  # dense cross-object queries per pair
 
 
@@ -48,7 +50,8 @@ def evaluate_correspondence(
     Returns:
         ``{"<method>/<kind>/mean_error_cm": ..., "<method>/<kind>/median_error_cm": ...,
         "<method>/<kind>/acc_2cm": ..., "<method>/<kind>/acc_5cm": ...,
-        "<method>/<kind>/queries": ...}`` for kinds ``deform``, ``object`` and
+        "<method>/<kind>/queries": ...}`` for kinds ``deform`` (and those of its two parts,
+        ``deform_from_flat`` and ``deform_moved``, that have pairs), ``object`` and
         ``object_dense`` (when there are two garments or more) and ``all``.
     """
     kinds = ("deform", "object") if len(shards) >= 2 else ("deform",)
