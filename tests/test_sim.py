@@ -470,6 +470,49 @@ def test_contact_filter_is_newtons_ring_filter(two_worlds):
         np.testing.assert_array_equal(got.numpy(), want)
 
 
+def _model_contents(model) -> dict:
+    """Every array (as numpy), array list and plain value of a finalized Newton model."""
+    import warp as wp
+
+    contents = {}
+    for name, value in vars(model).items():
+        if isinstance(value, wp.array):
+            contents[name] = value.numpy()
+        elif isinstance(value, list) and all(isinstance(v, wp.array) for v in value):
+            contents[name] = [v.numpy() for v in value]
+        elif isinstance(value, (bool, int, float, str, tuple)) or value is None:
+            contents[name] = value
+    return contents
+
+
+def test_fast_build_is_newtons_build(monkeypatch):
+    """The worlds built with ``ClothBuilder`` (numpy bending edges and colouring graph, numpy
+    vertices) finalize to the model Newton's own ``add_cloth_mesh`` and ``color`` give: every
+    array equal element for element (colours, edges and their order, rest angles, masses)."""
+    from ugm.sim import sim as sim_module
+
+    garments = [
+        make_garment("tops", seed=3, resolution="tiny"),
+        make_garment("tops", seed=4, resolution="tiny"),
+        make_garment("dress", seed=5, resolution="tiny"),
+    ]
+    fast = _model_contents(GarmentSim(garments, config=cpu_config()).model)
+    monkeypatch.setattr(sim_module, "_FAST_BUILD", False)
+    newtons = _model_contents(GarmentSim(garments, config=cpu_config()).model)
+    assert fast.keys() == newtons.keys()
+    assert len(fast["particle_color_groups"]) > 1 and len(fast["edge_indices"]) > 0
+    for name, want in newtons.items():
+        if isinstance(want, list):
+            assert len(fast[name]) == len(want), name
+            for got_part, want_part in zip(fast[name], want, strict=True):
+                np.testing.assert_array_equal(got_part, want_part, err_msg=name)
+        elif isinstance(want, np.ndarray):
+            assert fast[name].dtype == want.dtype, name
+            np.testing.assert_array_equal(fast[name], want, err_msg=name)
+        else:
+            assert fast[name] == want, name
+
+
 def test_worlds_are_coloured_apart_and_validly(two_worlds, sim):
     """Each world is coloured on its own builder: no triangle or bending edge joins two
     particles of one colour, every particle has a colour, and a single world's colouring is

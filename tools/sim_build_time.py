@@ -1,6 +1,6 @@
-"""Times ``GarmentSim`` builds (two unless BUILDS) of N default tops (issue 10; docs/benchmarks.md):
+"""Times ``GarmentSim`` builds (two unless BUILDS) of N default tops (issue 10; docs/benchmarks.md).
 
-    python tools/sim_build_time.py 64 [DEVICE [BUILDS]]
+Usage: ``python tools/sim_build_time.py N [DEVICE [BUILDS]]``, e.g. ``... 64 cpu 2``.
 """
 
 import sys

@@ -609,18 +609,22 @@ class ColourContactLists:
         self._ee_totals = wp.zeros(buckets, dtype=int, device=device)
         vt_slots = collision_info.vertex_colliding_triangles.shape[0] // 2
         ee_slots = collision_info.edge_colliding_edges.shape[0] // 2
+        # The entries and separators are left unset (wp.empty): zero-filling them took 4.2 s
+        # of a 64-top build on the CPU (1.5 GB for the edge entries), and no launch reads
+        # them before a build writes them: entries are read between bucket starts (zero
+        # until a build), separators for the records of bucket "all" (holding every record).
         self.buckets = Buckets()
         self.buckets.vt_start = wp.zeros(colour_count + 2, dtype=int, device=device)
         self.buckets.ee_start = wp.zeros(colour_count + 2, dtype=int, device=device)
-        self.buckets.vt_entries = wp.zeros(_BUCKET_SLACK * vt_slots, dtype=int, device=device)
-        self.buckets.ee_entries = wp.zeros(_BUCKET_SLACK * ee_slots, dtype=int, device=device)
+        self.buckets.vt_entries = wp.empty(_BUCKET_SLACK * vt_slots, dtype=int, device=device)
+        self.buckets.ee_entries = wp.empty(_BUCKET_SLACK * ee_slots, dtype=int, device=device)
         self.separators = Separators()
-        self.separators.vt_normal = wp.zeros(vt_slots, dtype=wp.vec3, device=device)
-        self.separators.vt_support = wp.zeros(vt_slots, dtype=wp.vec3, device=device)
-        self.separators.vt_gap_eps = wp.zeros(vt_slots, dtype=wp.vec2, device=device)
-        self.separators.ee_normal = wp.zeros(ee_slots, dtype=wp.vec3, device=device)
-        self.separators.ee_support = wp.zeros(ee_slots, dtype=wp.vec3, device=device)
-        self.separators.ee_gap_eps = wp.zeros(ee_slots, dtype=wp.vec2, device=device)
+        self.separators.vt_normal = wp.empty(vt_slots, dtype=wp.vec3, device=device)
+        self.separators.vt_support = wp.empty(vt_slots, dtype=wp.vec3, device=device)
+        self.separators.vt_gap_eps = wp.empty(vt_slots, dtype=wp.vec2, device=device)
+        self.separators.ee_normal = wp.empty(ee_slots, dtype=wp.vec3, device=device)
+        self.separators.ee_support = wp.empty(ee_slots, dtype=wp.vec3, device=device)
+        self.separators.ee_gap_eps = wp.empty(ee_slots, dtype=wp.vec2, device=device)
         particles = particle_colors.shape[0]
         self._push = wp.zeros(particles, dtype=wp.vec3, device=device)  # (P,) sim units
         self._push_count = wp.zeros(particles, dtype=float, device=device)  # (P,)

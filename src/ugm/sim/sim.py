@@ -23,6 +23,7 @@ import warp as wp
 
 from ugm.garments import Garment
 from ugm.sim import _kernels
+from ugm.sim._build import ClothBuilder
 from ugm.sim._vbd import TruncatingVBD
 from ugm.sim.camera import Observation, TopDownCamera
 from ugm.sim.config import SimConfig
@@ -40,6 +41,10 @@ _DETECTION = {  # when in a step self-contact detection runs
 GRAVITY = 9.81  # m/s^2, along -z
 _MAX_ARMS = 2
 _MAX_PATH_FRAMES = 4096  # longest gripper path of one primitive, frames
+# build each world with ClothBuilder (numpy bending edges and colouring graph) from numpy
+# vertices; False: Newton's own ModelBuilder from lists, as every world was built until 2026-12-18
+# (the same model, element for element: tests/test_sim.py compares the two)
+_FAST_BUILD = True
 
 
 @dataclass
@@ -151,8 +156,8 @@ class GarmentSim:
         def shape_mu(friction: float) -> float:  # a shape's mu giving this cloth-shape friction
             return friction**2 / self_friction if friction else 0.0
 
-        def new_builder() -> newton.ModelBuilder:
-            builder = newton.ModelBuilder(gravity=(0.0, 0.0, -GRAVITY * S))
+        def new_builder(builder_type=newton.ModelBuilder) -> newton.ModelBuilder:
+            builder = builder_type(gravity=(0.0, 0.0, -GRAVITY * S))
             builder.default_shape_cfg.ke = c.contact_ke
             builder.default_shape_cfg.kd = c.contact_kd
             builder.default_shape_cfg.mu = shape_mu(c.friction)
@@ -165,15 +170,15 @@ class GarmentSim:
         for w, g in enumerate(self.garments):
             # one builder per world, coloured on its own (a world's particles never touch
             # another's): Newton merges the colour groups, in time linear in the worlds
-            world = new_builder()
+            world = new_builder(ClothBuilder if _FAST_BUILD else newton.ModelBuilder)
             pts = self._scene_rest[self._starts[w] : self._starts[w + 1]]
             world.add_cloth_mesh(
                 pos=wp.vec3(0.0, 0.0, 0.0),
                 rot=wp.quat_identity(),
                 scale=1.0,
                 vel=wp.vec3(0.0, 0.0, 0.0),
-                vertices=[wp.vec3(*p) for p in pts],
-                indices=g.faces.reshape(-1).tolist(),
+                vertices=pts if _FAST_BUILD else [wp.vec3(*p) for p in pts],
+                indices=g.faces.reshape(-1) if _FAST_BUILD else g.faces.reshape(-1).tolist(),
                 density=c.density,
                 tri_ke=c.stretch_ke,
                 tri_ka=c.shear_ka,
