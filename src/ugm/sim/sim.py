@@ -42,7 +42,7 @@ GRAVITY = 9.81  # m/s^2, along -z
 _MAX_ARMS = 2
 _MAX_PATH_FRAMES = 4096  # longest gripper path of one primitive, frames
 # build each world with ClothBuilder (numpy bending edges and colouring graph) from numpy
-# vertices; False: Newton's own ModelBuilder from lists, as every world was built until 2026-12-18
+# vertices; False: Newton's own ModelBuilder from lists, as every world was built before b4c8967
 # (the same model, element for element: tests/test_sim.py compares the two)
 _FAST_BUILD = True
 
