@@ -13,7 +13,8 @@
 # $OUT gets each run's log and metrics (held-out test pairs, and the same on training garments,
 # so the generalisation gap shows), the first run's pictures, and table.txt the summary.
 set -uo pipefail
-export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1 WANDB_MODE=disabled WANDB_SILENT=true
+source tools/gpu_env.sh  # PYTHONPATH, and the kernels compiled ahead of time if carried
+export WANDB_MODE=disabled WANDB_SILENT=true
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/table.txt
 R=${R:-/tmp/r}
 STEPS=${STEPS:-}

@@ -6,7 +6,7 @@
 # in one GarmentSim of N worlds. Run it after something else compiled the kernels (or put a
 # small count first), since the first run pays Warp's compile. $OUT/selfplay.txt gets the times.
 set -uo pipefail
-export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
+source tools/gpu_env.sh  # PYTHONPATH, and the kernels compiled ahead of time if carried
 for n in ${COUNTS:-52 208}; do
   t0=$(date +%s.%N)
   timeout ${LIMIT:-240} python3 -m ugm.data.generate category=tops experiment=gpu_quick \

@@ -12,7 +12,7 @@
 #     # (the others start from the states lists saved: the default settings' drop)
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
-export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
+source tools/gpu_env.sh  # PYTHONPATH, and the kernels compiled ahead of time if carried
 WORLDS=${WORLDS:-1 64}
 JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 moved fast_moved fast_moved_gap4 selfplay audit} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
