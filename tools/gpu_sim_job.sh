@@ -10,11 +10,12 @@
 #   JOBS=audit bash tools/gpu_sim_job.sh     # make audit-sim on 64 default tops
 #   JOBS="lists moved fast_moved fast_moved_gap4 audit_moved" bash tools/gpu_sim_job.sh
 #     # (the others start from the states lists saved: the default settings' drop)
+#   JOBS="lists rebuild fast_moved_rebuild" bash tools/gpu_sim_job.sh  # BVH rebuilt once a frame
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 source tools/gpu_env.sh  # PYTHONPATH, and the kernels compiled ahead of time if carried
 WORLDS=${WORLDS:-1 64}
-JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 moved fast_moved fast_moved_gap4 selfplay audit} "
+JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 moved fast_moved fast_moved_gap4 rebuild fast_moved_rebuild selfplay audit} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
@@ -47,6 +48,14 @@ bench fast_moved --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-world
 bench fast_moved_gap4 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
   cloth.self_contact_detection=moved cloth.self_contact_gap=0.004
+# the BVHs rebuilt from the current positions once a frame instead of refitted (built on the
+# flat garments, refitted boxes of crumpled cloth overlap: on the CPU a tiny top's edge-edge
+# detection went 74.7 -> 55.5 ms a frame with it)
+bench rebuild --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+  --set cloth.self_contact_rebuild_bvh=true
+bench fast_moved_rebuild --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
+  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  cloth.self_contact_detection=moved cloth.self_contact_rebuild_bvh=true
 # self-play samples/s, recycling worlds against lockstep: gpu_quick's data (52 tiny tops, the
 # light physics) and the default physics on default tops
 if [[ $JOBS == *" selfplay "* ]]; then
