@@ -6,6 +6,9 @@
 #     # the first makes the self-play data, then all train at once on the one GPU
 #   EXTRA="data.garments.train=196 data.selfplay.worlds=208" bash tools/gpu_corr_job.sh dense
 #     # EXTRA: overrides for every job (here 208 tiny tops in one simulator of 208 worlds)
+#   PARALLEL=1 STEPS=800 TRAIN_EVAL=0 EXTRA="data.garments.train=170 data.selfplay.states=3 \
+#     data.selfplay.worlds=184" bash tools/gpu_corr_job.sh dense dense_wo_cd dense_wo_co dense_wo_c2f
+#     # the ablation table (all negatives) on the 170 x 3 data, the four trained at once
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -31,6 +34,7 @@ overrides() {  # job name -> its overrides
     dense_deform) echo "$DENSE data.pairs.object_fraction=0.25" ;;
     dense_wd) echo "$DENSE trainer.weight_decay=1e-3" ;;
     dense_wo_cd) echo "~phase.cd +phase.co.negatives=all data.pairs.positives=128" ;;
+    dense_wo_co) echo "~phase.co +phase.cd.negatives=all data.pairs.positives=128" ;;
     dense_wo_c2f) echo "~phase.c2f $DENSE" ;;
     wo_cd) echo "~phase.cd" ;;
     wo_co) echo "~phase.co" ;;
