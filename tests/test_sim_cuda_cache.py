@@ -31,3 +31,25 @@ def test_the_command_names_what_is_wrong(capsys):
     with pytest.raises(SystemExit):
         cuda_cache.main(["--out", "x", "--arch", "9"])
     assert "--arch [9]" in capsys.readouterr().err
+
+
+def test_modules_that_load_are_compiled_for_each_block_size_a_gpu_may_use(tmp_path):
+    import numpy as np
+    import warp as wp
+
+    @wp.kernel(module="unique")
+    def double(values: wp.array(dtype=float)):
+        i = wp.tid()
+        values[i] = 2.0 * values[i]
+
+    values = wp.array(np.ones(4, dtype=np.float32), device="cpu")
+    with cuda_cache.compiling_on_load(tmp_path) as folders:
+        wp.launch(double, dim=4, inputs=[values], device="cpu")  # the module's own block size
+        wp.launch(double, dim=4, inputs=[values], device="cpu", block_dim=16)
+    assert np.allclose(values.numpy(), 4.0)  # the launches ran as before
+    module = double.module
+    expected = {module.get_module_identifier(block_dim=b) for b in (256, 8, 16, 32)}
+    assert {folder.name for folder in folders} == expected
+    for name in expected:
+        assert (tmp_path / name / f"{name}.sm90.cubin").is_file()
+    assert wp.launch is not None and "compile" not in wp.launch.__name__  # the hooks are gone

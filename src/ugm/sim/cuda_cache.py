@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
-import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -33,7 +31,7 @@ from pathlib import Path
 import warp as wp
 from warp._src.context import Module
 
-__all__ = ["DEFAULT_SETTINGS", "compile_module", "compiling_on_load", "main"]
+__all__ = ["DEFAULT_SETTINGS", "GPU_BLOCK_DIMS", "compile_module", "compiling_on_load", "main"]
 
 DEFAULT_ARCHS = (90,)  # H100 and H200
 # (profile, overrides) of the workload: what the GPU jobs run (tools/gpu_*_job.sh)
@@ -42,30 +40,32 @@ DEFAULT_SETTINGS = (
     ("default", ()),
     ("default", ("cloth.self_contact_detection=moved",)),
 )
+# Block sizes a GPU may launch a module's kernels with where the code asks for one: Newton's
+# self-contact detection sizes its blocks by the edge count and the GPU's SM count (8, 16 or
+# 32 threads; a CPU launch always asks for 16). A module's binary is per block size.
+GPU_BLOCK_DIMS = (8, 16, 32)
 
 
-def compile_module(module: Module, out_dir: str | os.PathLike, *, arch: int) -> Path:
-    """Compile ``module`` for CUDA ``arch`` into ``out_dir`` laid out as Warp's kernel cache
+def compile_module(
+    module: Module, out_dir: str | os.PathLike, *, arch: int, block_dim: int | None = None
+) -> Path:
+    """Compile ``module`` for CUDA ``arch`` and ``block_dim`` threads a block (default: the
+    module's own) into ``out_dir`` laid out as Warp's kernel cache
     (``wp_<module>_<hash>/wp_<module>_<hash>.sm<arch>.cubin`` and its ``.meta``; the source
     is not kept). Returns the module's folder; a binary already there is not made again.
 
     A GPU machine loads this binary where Warp builds CUBIN for it: a driver older than Warp's
     NVRTC (the lent H100s and H200s: driver 13.0, NVRTC 13.4). With a newer driver Warp
     builds PTX instead, does not look for these, and compiles as it would without them."""
-    name = module.get_module_identifier()  # wp_<module>_<hash>, the GPU's default block size
-    folder = Path(out_dir) / name
-    if (folder / f"{name}.sm{arch}.cubin").is_file():
-        return folder
-    with tempfile.TemporaryDirectory() as build:
-        wp.compile_aot_module(module, arch=arch, module_dir=build, use_ptx=False)
-        folder.mkdir(parents=True, exist_ok=True)
-        # the binary last, each file whole: a binary in the folder means the module is there
-        parts = sorted(Path(build).glob(f"{name}.*"), key=lambda p: p.suffix == ".cubin")
-        for part in parts:
-            if part.suffix != ".cu":
-                partial = folder / f".{part.name}.partial"
-                shutil.copyfile(part, partial)
-                os.replace(partial, folder / part.name)
+    if block_dim is None:
+        block_dim = module.options["block_dim"]
+    folder = Path(out_dir) / module.get_module_identifier(block_dim=block_dim)
+    # Warp's own per-load compile (``wp.compile_aot_module`` has no block size): it writes the
+    # binary and its metadata into the folder whole, and skips one already there
+    options = module.resolve_options(wp.config, block_dim=block_dim)
+    module._compile(None, folder, output_arch=arch, use_ptx=False, options=options)
+    for source in folder.glob("*.cu"):
+        source.unlink()
     return folder
 
 
@@ -74,24 +74,34 @@ def compiling_on_load(out_dir: str | os.PathLike, *, archs=DEFAULT_ARCHS) -> Ite
     """Inside, every Warp module that loads (on any device) is also compiled for each of
     ``archs`` into ``out_dir`` (``compile_module``), once per content: a module loaded again
     after its kernels changed (a generic kernel's new overload) is compiled again, as a GPU
-    would. Yields the list of module folders written, filled as they load."""
+    would; one launched with a block size of its own is also compiled for that size and for
+    each of ``GPU_BLOCK_DIMS``. Yields the list of module folders written, filled as they load."""
     folders: list[Path] = []
-    seen: set[tuple[str, bytes]] = set()
-    load = Module.load
+    done: set[tuple[str, bytes, int | None]] = set()
+    load, launch = Module.load, wp.launch
+
+    def compile_once(module: Module, block_dims) -> None:
+        for block_dim in block_dims:
+            key = (module.name, module.get_module_hash(block_dim), block_dim)
+            if key not in done:
+                done.add(key)
+                for arch in archs:
+                    folders.append(compile_module(module, out_dir, arch=arch, block_dim=block_dim))
 
     def load_and_compile(self, device, *args, **kwargs):
-        key = (self.name, self.get_module_hash())
-        if key not in seen:
-            seen.add(key)
-            for arch in archs:
-                folders.append(compile_module(self, out_dir, arch=arch))
+        compile_once(self, [None])
         return load(self, device, *args, **kwargs)
 
-    Module.load = load_and_compile
+    def launch_and_compile(kernel, *args, block_dim=None, **kwargs):
+        if block_dim is not None and block_dim > 0:
+            compile_once(kernel.module, sorted({block_dim, *GPU_BLOCK_DIMS}))
+        return launch(kernel, *args, block_dim=block_dim, **kwargs)
+
+    Module.load, wp.launch = load_and_compile, launch_and_compile
     try:
         yield folders
     finally:
-        Module.load = load
+        Module.load, wp.launch = load, launch
 
 
 def _run_workload(settings) -> None:
