@@ -3,20 +3,20 @@
 On a fresh GPU machine Warp compiles every kernel module the simulator loads before the first
 step: 16 modules in 130 s on an H100's host (docs/benchmarks.md), two minutes of every short
 lease and of every new cluster job. Warp's compiler (NVRTC) ships in its wheel and needs no
-GPU, so the same binaries can be made anywhere ahead of time (``wp.compile_aot_module``) and
-copied into the GPU machine's kernel cache, where Warp finds them by the module's content hash
-and loads them instead of compiling:
+GPU, so the same binaries can be made anywhere ahead of time and copied into the GPU machine's
+kernel cache, where Warp finds them by the module's content hash and loads them instead of
+compiling:
 
-    python -m ugm.sim.cuda_cache --out .gpu_inputs/warp_cache            # here, ~5-10 min
+    python -m ugm.sim.cuda_cache --out .gpu_inputs/warp_cache            # here, ~8 min
     # on the GPU machine, before the first run:
-    cp -r .gpu_inputs/warp_cache/. "$(python3 -m ugm.sim.cuda_cache --print-cache-dir)"
+    cp -r .gpu_inputs/warp_cache/. "$(python3 -m ugm.sim.cuda_cache --print-cache-dir | tail -n 1)"
 
-Which modules a run loads, and their overloads, depend on what it simulates, so the modules
-are found by running a small workload on the CPU (tiny tops: a drop, one timed frame, a random
-pick-and-place and an observation, for each physics profile and setting in ``--settings``)
-and compiling, for each ``--arch``, every module that loads. A module whose code changes gets
-a new hash: make the cache again after changing a kernel. Modules the GPU loads and the CPU
-does not (the tiled cloth solve) are compiled there as before.
+Which modules a run loads, their overloads and their block sizes depend on what it simulates,
+so the modules are found by running a small workload on the CPU (a tiny top: a drop, one timed
+frame, a random pick-and-place and an observation, for each of ``DEFAULT_SETTINGS``) and
+compiling, for each ``--arch``, every module as it loads. A module whose code changes gets a
+new hash: make the cache again after changing a kernel. Modules the GPU loads and the CPU does
+not (the tiled cloth solve) are compiled there as before.
 """
 
 from __future__ import annotations
@@ -109,7 +109,8 @@ def _run_workload(settings) -> None:
     observation (``ugm.sim.bench``'s row with samples)."""
     from ugm.sim.bench import bench, sim_config
 
-    for profile, overrides in settings:
+    for n, (profile, overrides) in enumerate(settings, start=1):
+        print(f"workload {n} / {len(settings)}: sim={profile} {' '.join(overrides)}", flush=True)
         config = sim_config(profile, list(overrides), device="cpu")
         bench(1, config=config, resolution="tiny", frames=1, samples=True)
 
