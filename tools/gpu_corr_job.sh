@@ -9,6 +9,7 @@
 #   PARALLEL=1 STEPS=800 TRAIN_EVAL=0 EXTRA="data.garments.train=170 data.selfplay.states=3 \
 #     data.selfplay.worlds=184" bash tools/gpu_corr_job.sh dense dense_wo_cd dense_wo_co dense_wo_c2f
 #     # the ablation table (all negatives) on the 170 x 3 data, the four trained at once
+#   STEPS=N: N training steps, validated every N / 4 (four points on the learning curve)
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -62,7 +63,7 @@ PY
 train() {  # name
   local name=$1 run=$R/outputs/$1 t0=$(date +%s)
   python3 -m ugm.train category=tops experiment=${EXPERIMENT:-gpu_quick} logger.wandb.mode=disabled \
-    paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS} ${EXTRA:-} $(overrides $name) \
+    paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS trainer.steps_per_epoch=$((STEPS / 4))} ${EXTRA:-} $(overrides $name) \
     > $OUT/$name.log 2>&1
   local rc=$? t1=$(date +%s)
   cp $run/metrics.json $OUT/${name}_metrics.json 2>/dev/null
