@@ -108,6 +108,28 @@ def test_detection_when_moved_skips_cloth_at_rest_and_keeps_a_drop_apart(top):
     assert not sim.diverged.any()
 
 
+def test_a_frame_replayed_from_its_graph_is_the_frame_stepped_launch_by_launch(top):
+    """On the CPU too every frame is one recorded graph (Warp's launches replayed in C++,
+    without Python's cost of each launch): the same trajectory, bit for bit, as stepping
+    launch by launch, for the default detection and for ``moved`` (whose detections are
+    conditional branches of the graph), through a gripper's driven frames and free ones."""
+    corner = top.vertices[np.argmax(top.vertices[:, 0] + top.vertices[:, 1])]
+    pick, place = corner[None, None], (corner + [-0.12, -0.08, 0.0])[None, None]
+    for detection in ("twice", "moved"):
+        runs = []
+        for graphs in (False, True):
+            sim = GarmentSim([top], config=cpu_config(cloth={"self_contact_detection": detection}))
+            assert sim._use_graphs  # the CPU profile steps from graphs
+            sim._use_graphs = graphs
+            result = sim.pick_place(pick, place, lift_height=0.05, settle=False)[0]
+            assert result.valid, result
+            sim.step(3)
+            runs.append((sim.positions()[0], int(sim.solver.detections.numpy()[0])))
+        (stepped, stepped_detections), (replayed, replayed_detections) = runs
+        assert np.array_equal(stepped, replayed), detection
+        assert stepped_detections == replayed_detections, detection
+
+
 def test_layer_order_check_sees_layers_pass_without_self_contact(top):
     """The check of the drop above can fail: without self-contact a drop lets the layers pass
     through each other (16 of the 28 pairs checked crossed after this one, 2026-12-16)."""

@@ -245,15 +245,16 @@ class GarmentSim:
         self._last_frame = wp.zeros(self.world_count, dtype=wp.int32, device=self.device)
         self._driven_host = np.zeros(self.world_count, dtype=np.int64)  # (W,) frames of its path
         self._stop_on_cloth = np.zeros(self.world_count, dtype=bool)  # (W,) see _hold_above_cloth
-        # On a GPU one frame of substeps is captured once as a CUDA graph and replayed (every
-        # array it touches keeps its address); with an odd substep count the state swap would
-        # not line up, so such a config steps without a graph; nor does detection "moved",
-        # whose conditional detections are not captured (not measured on a GPU yet).
+        # One frame of substeps is captured once as a graph and replayed (every array it touches
+        # keeps its address): a CUDA graph on a GPU, Warp's recorded launches replayed in C++ on
+        # the CPU (the same trajectories, bit for bit, without Python's cost of each launch:
+        # 36 -> 23 ms a substep for a tiny top, docs/benchmarks.md). With an odd substep count
+        # the state swap would not line up, so such a config steps without a graph; so does
+        # detection "moved" on a GPU, whose conditional detections inside a CUDA graph are not
+        # measured yet (on the CPU they replay as recorded callbacks).
         self._graphs: dict[bool, object] = {}
-        self._use_graphs = (
-            wp.get_device(self.device).is_cuda
-            and cfg.substeps % 2 == 0
-            and c.self_contact_detection != "moved"
+        self._use_graphs = cfg.substeps % 2 == 0 and (
+            wp.get_device(self.device).is_cpu or c.self_contact_detection != "moved"
         )
         self.diverged = np.zeros(self.world_count, dtype=bool)
         self._speeds = np.zeros(self.world_count)  # largest particle speed per world, m/s
