@@ -118,9 +118,9 @@ def test_a_frame_replayed_from_its_graph_is_the_frame_stepped_launch_by_launch(t
     for detection in ("twice", "moved"):
         runs = []
         for graphs in (False, True):
-            sim = GarmentSim([top], config=cpu_config(cloth={"self_contact_detection": detection}))
-            assert sim._use_graphs  # the CPU profile steps from graphs
-            sim._use_graphs = graphs
+            config = cpu_config(cloth={"self_contact_detection": detection})
+            assert GarmentSim([top], config=config)._use_graphs  # the CPU's default
+            sim = GarmentSim([top], config=config, graphs=graphs)
             result = sim.pick_place(pick, place, lift_height=0.05, settle=False)[0]
             assert result.valid, result
             sim.step(3)
@@ -128,6 +128,8 @@ def test_a_frame_replayed_from_its_graph_is_the_frame_stepped_launch_by_launch(t
         (stepped, stepped_detections), (replayed, replayed_detections) = runs
         assert np.array_equal(stepped, replayed), detection
         assert stepped_detections == replayed_detections, detection
+    with pytest.raises(ValueError, match="graphs=True needs an even substep count"):
+        GarmentSim([top], config=cpu_config(substeps=5), graphs=True)
 
 
 def test_layer_order_check_sees_layers_pass_without_self_contact(top):

@@ -20,10 +20,13 @@ def test_bench_prints_the_kernel_table_and_writes_rows(tmp_path, capsys):
     assert row["vertex_triangle_contacts"] > 0 and row["layer_pairs_crossed"] == [0]
     names = {k["name"] for k in row["kernels"]}
     assert {"solve_elasticity", "edge_colliding_edges_detection_kernel"} <= names
-    # a second run starts from the saved state, with a knob changed
-    bench.main([*args, "--state", str(state), "--out", str(out), "--set", "iterations=2"])
+    assert row["graphs"] and "frames from graphs" in printed  # the CPU steps from graphs too
+    # a second run starts from the saved state, with a knob changed, launch by launch
+    more = ["--set", "iterations=2", "--graphs", "off"]
+    bench.main([*args, "--state", str(state), "--out", str(out), *more])
     (row,) = json.loads(out.read_text())
     assert row["iterations"] == 2 and row["start"].endswith("start_1.npz")
+    assert not row["graphs"] and "launch by launch" in capsys.readouterr().out
 
 
 def test_selfplay_bench_compares_recycling_with_lockstep(tmp_path, capsys):

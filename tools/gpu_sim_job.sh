@@ -11,11 +11,12 @@
 #   JOBS="lists moved fast_moved fast_moved_gap4 audit_moved" bash tools/gpu_sim_job.sh
 #     # (the others start from the states lists saved: the default settings' drop)
 #   JOBS="lists rebuild fast_moved_rebuild" bash tools/gpu_sim_job.sh  # BVH rebuilt once a frame
+#   JOBS="lists moved_graph fast_moved_graph" bash tools/gpu_sim_job.sh  # moved in a CUDA graph
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 source tools/gpu_env.sh  # PYTHONPATH, and the kernels compiled ahead of time if carried
 WORLDS=${WORLDS:-1 64}
-JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 moved fast_moved fast_moved_gap4 rebuild fast_moved_rebuild selfplay audit} "
+JOBS=" ${JOBS:-lists newton own_colour fast fast_once fast_load3 moved fast_moved fast_moved_gap4 moved_graph fast_moved_graph rebuild fast_moved_rebuild selfplay audit} "
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a $OUT/gpu.txt
 bench() {  # name, extra bench arguments...
   local name=$1; shift
@@ -48,6 +49,13 @@ bench fast_moved --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-world
 bench fast_moved_gap4 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
   cloth.self_contact_detection=moved cloth.self_contact_gap=0.004
+# `moved` inside the CUDA graph (its detections conditional nodes, wp.capture_if under capture;
+# by default it steps launch by launch on a GPU, 305 ms a frame for one top against 67)
+bench moved_graph --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds --graphs on \
+  --set cloth.self_contact_detection=moved
+bench fast_moved_graph --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds --graphs on \
+  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  cloth.self_contact_detection=moved
 # the BVHs rebuilt from the current positions once a frame instead of refitted (built on the
 # flat garments, refitted boxes of crumpled cloth overlap: on the CPU a tiny top's edge-edge
 # detection went 74.7 -> 55.5 ms a frame with it)

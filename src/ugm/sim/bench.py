@@ -17,6 +17,7 @@ then ``--frames`` timed frames with
     python -m ugm.sim.bench --device cuda:0 --worlds 1 64 --out bench-sim.json
     python -m ugm.sim.bench --device cpu --profile cpu --resolution tiny --worlds 1
     python -m ugm.sim.bench --profile cpu --resolution tiny --set cloth.self_contact_gap=0.006
+    python -m ugm.sim.bench --device cpu --graphs off   # launch by launch, against the graphs
 """
 
 from __future__ import annotations
@@ -190,19 +191,20 @@ def bench(
     state: str | None = None,
     save_state: str | None = None,
     drop_height: float = DROP_HEIGHT,
+    graphs: bool | None = None,
 ) -> dict:
     """One row of measurements for ``worlds`` tops (seeds ``seed``...) at ``resolution``.
 
     ``state``: an .npz of ``save_state`` to start the timed frames from (instead of dropping
     the garments from ``drop_height``, m: the same crumpled state for every setting compared);
     ``save_state``: where to write the state the timed frames start from. Both may hold
-    ``{worlds}``, replaced by the world count."""
+    ``{worlds}``, replaced by the world count. ``graphs``: as ``GarmentSim`` takes it."""
     device = config.device
     start = time.perf_counter()
     garments = [make_garment("tops", seed=seed + s, resolution=resolution) for s in range(worlds)]
     garments_s = time.perf_counter() - start
     start = time.perf_counter()
-    sim = GarmentSim(garments, config=config)
+    sim = GarmentSim(garments, config=config, graphs=graphs)
     wp.synchronize_device(device)
     build_s = time.perf_counter() - start
     cfg = sim.config
@@ -252,6 +254,7 @@ def bench(
         "substeps": cfg.substeps,
         "iterations": cfg.iterations,
         "cloth": dict(vars(cfg.cloth)),
+        "graphs": sim._use_graphs,
         "garments_s": garments_s,
         "build_s": build_s,
         "drop_s": drop_s,
@@ -293,7 +296,8 @@ def _print_row(row: dict) -> None:
         f"{row['colors']} colours, self-contact {cloth['self_contact']} "
         f"(margin {cloth['self_contact_margin']} m, gap {cloth['self_contact_gap']} m, "
         f"detection {cloth['self_contact_detection']}, "
-        f"{row['detections_per_substep']:.2f} a substep)"
+        f"{row['detections_per_substep']:.2f} a substep), "
+        f"{'frames from graphs' if row['graphs'] else 'launch by launch'}"
     )
     samples = (
         f", {row['samples_per_s']:.3f} samples/s ({row['sample_frames']} frames, "
@@ -351,6 +355,12 @@ def main(argv: list[str] | None = None) -> None:
         "--save-state", default=None, help="write the starting state here ({worlds}: the count)"
     )
     parser.add_argument("--drop-height", type=float, default=DROP_HEIGHT, help="m")
+    parser.add_argument(
+        "--graphs",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="timed frames from recorded graphs (auto: where measured to work) or launch by launch",
+    )
     parser.add_argument("--out", default=None, help="also write the rows to this JSON file")
     args = parser.parse_args(argv)
     args.device, profile, resolution = sim_arguments(args)
@@ -375,6 +385,7 @@ def main(argv: list[str] | None = None) -> None:
                 state=args.state,
                 save_state=args.save_state,
                 drop_height=args.drop_height,
+                graphs={"auto": None, "on": True, "off": False}[args.graphs],
             )
         )
         rows[-1] |= {"profile": profile, "overrides": list(args.set)}

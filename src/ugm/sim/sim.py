@@ -110,11 +110,29 @@ class GarmentSim:
         device: Warp device (``"cpu"``, ``"cuda:0"``, or ``"auto"``: the first GPU if there is
             one); overrides ``config.device``.
         config: a ``SimConfig`` or its plain-dict form (e.g. the Hydra ``sim`` group).
+        graphs: step each frame from a graph recorded at its first use (a CUDA graph on a
+            GPU, Warp's recorded launches on the CPU: the same trajectory, less launch cost);
+            ``None`` (the default) wherever that is measured to work, ``False`` launch by
+            launch, ``True`` also where it is not measured (``moved`` detection on a GPU).
     """
 
-    def __init__(self, garments: list[Garment], *, device: str | None = None, config=None):
+    def __init__(
+        self,
+        garments: list[Garment],
+        *,
+        device: str | None = None,
+        config=None,
+        graphs: bool | None = None,
+    ):
         with _cyclic_gc_paused():
             self._build(garments, device=device, config=config)
+        if graphs is not None:
+            if graphs and self.config.substeps % 2:
+                raise ValueError(
+                    f"graphs=True needs an even substep count (substeps={self.config.substeps}):"
+                    " a frame's state swap must end where it began"
+                )
+            self._use_graphs = graphs
 
     def _build(self, garments: list[Garment], *, device: str | None, config) -> None:
         if not garments:
