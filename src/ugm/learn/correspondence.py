@@ -135,11 +135,15 @@ def batch_errors(
     return out
 
 
-def summarize(errors: np.ndarray, kinds: np.ndarray, prefix: str = "") -> dict[str, float]:
+def summarize(
+    errors: np.ndarray, kinds: np.ndarray, prefix: str = "", groups=tuple(GROUPS)
+) -> dict[str, float]:
     """Mean and median error (cm), the share within 2 cm and 5 cm and the query count of each of
-    ``GROUPS`` that has queries; ``errors`` (Q,) m, ``kinds`` (Q,) query labels."""
+    ``groups`` (names of ``GROUPS``) that has queries; ``errors`` (Q,) m, ``kinds`` (Q,) query
+    labels."""
     out = {}
-    for name, labels in GROUPS.items():
+    for name in groups:
+        labels = GROUPS[name]
         keep = np.isin(kinds, labels)
         if keep.any():
             e = errors[keep]
