@@ -77,11 +77,12 @@ def compiling_on_load(out_dir: str | os.PathLike, *, archs=DEFAULT_ARCHS) -> Ite
     would; one launched with a block size of its own is also compiled for that size and for
     each of ``GPU_BLOCK_DIMS``. Yields the list of module folders written, filled as they load."""
     folders: list[Path] = []
-    done: set[tuple[str, bytes, int | None]] = set()
+    done: set[tuple[str, bytes, int]] = set()
     load, launch = Module.load, wp.launch
 
     def compile_once(module: Module, block_dims) -> None:
         for block_dim in block_dims:
+            block_dim = module.options["block_dim"] if block_dim is None else block_dim
             key = (module.name, module.get_module_hash(block_dim), block_dim)
             if key not in done:
                 done.add(key)

@@ -125,16 +125,11 @@ class GarmentSim:
         graphs: bool | None = None,
     ):
         with _cyclic_gc_paused():
-            self._build(garments, device=device, config=config)
-        if graphs is not None:
-            if graphs and self.config.substeps % 2:
-                raise ValueError(
-                    f"graphs=True needs an even substep count (substeps={self.config.substeps}):"
-                    " a frame's state swap must end where it began"
-                )
-            self._use_graphs = graphs
+            self._build(garments, device=device, config=config, graphs=graphs)
 
-    def _build(self, garments: list[Garment], *, device: str | None, config) -> None:
+    def _build(
+        self, garments: list[Garment], *, device: str | None, config, graphs: bool | None
+    ) -> None:
         if not garments:
             raise ValueError("GarmentSim needs at least one garment")
         cfg = config if isinstance(config, SimConfig) else SimConfig.from_dict(config)
@@ -271,9 +266,14 @@ class GarmentSim:
         # detection "moved" on a GPU, whose conditional detections inside a CUDA graph are not
         # measured yet (on the CPU they replay as recorded callbacks).
         self._graphs: dict[bool, object] = {}
-        self._use_graphs = cfg.substeps % 2 == 0 and (
-            wp.get_device(self.device).is_cpu or c.self_contact_detection != "moved"
-        )
+        if graphs and cfg.substeps % 2:
+            raise ValueError(
+                f"graphs=True needs an even substep count (substeps={cfg.substeps}):"
+                " a frame's state swap must end where it began"
+            )
+        if graphs is None:
+            graphs = wp.get_device(self.device).is_cpu or c.self_contact_detection != "moved"
+        self._use_graphs = graphs and cfg.substeps % 2 == 0
         self.diverged = np.zeros(self.world_count, dtype=bool)
         self._speeds = np.zeros(self.world_count)  # largest particle speed per world, m/s
         self._diverged_reason = [""] * self.world_count
