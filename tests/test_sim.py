@@ -620,6 +620,26 @@ def test_fling_lifts_swings_and_lays_down_a_crumpled_top(top):
     assert order.crossed == 0, f"layers passed through: {order}"
 
 
+def test_a_centred_fling_lays_the_garment_down_at_the_table_centre(top):
+    """``gripper.fling_centre``: the lifted garment is carried to the table's centre and laid
+    there. A fling in place lays a garment centred about the grasped edge, half its length
+    from where it lay; three such flings took default tops out of the camera's view
+    (docs/benchmarks.md, issue 11)."""
+    sim = GarmentSim([top], config=cpu_config(gripper={"fling_centre": True}))
+    q = sim.positions()[0]
+    pick = q[[top.keypoints["left_hem_corner"], top.keypoints["right_hem_corner"]]][None]
+    result = sim.fling(pick)[0]
+    assert result.valid, result
+    # the grippers end half the hanging length behind the table's centre (fling_back = 0.5)
+    laid_mid = result.place[:, :2].mean(axis=0)
+    assert np.linalg.norm(laid_mid) == pytest.approx(0.5 * result.measured["hang_length"], abs=1e-3)
+    q = sim.positions()[0]
+    centre = q[:, :2].mean(axis=0)
+    hem_mid = pick[0, :, :2].mean(axis=0)
+    assert np.linalg.norm(centre) < 0.15, f"laid down centred at {centre} m"
+    assert np.linalg.norm(hem_mid) > 0.25  # where a fling in place would have centred it
+
+
 def test_two_arm_pick_place_folds_bottom_up(top):
     sim = GarmentSim([top], config=cpu_config())
     q = sim.positions()[0]

@@ -50,7 +50,7 @@ bench fast_moved_gap4 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-
   --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
   cloth.self_contact_detection=moved cloth.self_contact_gap=0.004
 # `moved` inside the CUDA graph (its detections conditional nodes, wp.capture_if under capture;
-# by default it steps launch by launch on a GPU, 305 ms a frame for one top against 67)
+# the default since the H100 measured it: one top 305 -> 50 ms a frame, 64 tops 1,248 -> 1,231)
 bench moved_graph --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds --graphs on \
   --set cloth.self_contact_detection=moved
 bench fast_moved_graph --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds --graphs on \

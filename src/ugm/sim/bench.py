@@ -359,7 +359,7 @@ def main(argv: list[str] | None = None) -> None:
         "--graphs",
         choices=("auto", "on", "off"),
         default="auto",
-        help="timed frames from recorded graphs (auto: where measured to work) or launch by launch",
+        help="timed frames from recorded graphs (auto: wherever Warp can record them) or launch by launch",
     )
     parser.add_argument("--out", default=None, help="also write the rows to this JSON file")
     args = parser.parse_args(argv)

@@ -188,6 +188,11 @@ class GripperConfig:
             from); ``"hanging"``, as measured once lifted: the grippers' height less the
             garment's lowest point, so that a garment lifted on (a crumpled one hangs
             longer than it lies) is laid down along a slope as long as it hangs.
+        fling_centre: once lifted, the grippers carry the garment to the table's centre
+            before they stretch it, so that it is laid down centred there (FlingBot's fixed
+            fling position); otherwise it is flung where it was grasped and each fling lays
+            it about half its length towards the grasped edge, until it leaves the
+            camera's view.
     """
 
     grasp: str = "topmost"
@@ -206,6 +211,7 @@ class GripperConfig:
     fling_forward: float = 0.5
     fling_back: float = 0.5
     fling_reach: str = "flat"
+    fling_centre: bool = False
 
 
 @dataclass(frozen=True)

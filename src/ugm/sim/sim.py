@@ -112,8 +112,8 @@ class GarmentSim:
         config: a ``SimConfig`` or its plain-dict form (e.g. the Hydra ``sim`` group).
         graphs: step each frame from a graph recorded at its first use (a CUDA graph on a
             GPU, Warp's recorded launches on the CPU: the same trajectory, less launch cost);
-            ``None`` (the default) wherever that is measured to work, ``False`` launch by
-            launch, ``True`` also where it is not measured (``moved`` detection on a GPU).
+            ``None`` (the default) wherever it works (``moved`` detection on a GPU needs
+            conditional graph nodes, CUDA 12.4), ``False`` launch by launch, ``True`` always.
     """
 
     def __init__(
@@ -262,9 +262,11 @@ class GarmentSim:
         # keeps its address): a CUDA graph on a GPU, Warp's recorded launches replayed in C++ on
         # the CPU (the same trajectories, bit for bit, without Python's cost of each launch:
         # 36 -> 23 ms a substep for a tiny top, docs/benchmarks.md). With an odd substep count
-        # the state swap would not line up, so such a config steps without a graph; so does
-        # detection "moved" on a GPU, whose conditional detections inside a CUDA graph are not
-        # measured yet (on the CPU they replay as recorded callbacks).
+        # the state swap would not line up, so such a config steps without a graph. Detection
+        # "moved" records its detections as conditional nodes (on a GPU they need a driver with
+        # conditional graph nodes, CUDA 12.4; without one it steps launch by launch): an H100
+        # stepped one top in 50 ms a frame from the graph against 305 without it, 64 tops in
+        # 1,231 against 1,248 (docs/benchmarks.md).
         self._graphs: dict[bool, object] = {}
         if graphs and cfg.substeps % 2:
             raise ValueError(
@@ -272,7 +274,11 @@ class GarmentSim:
                 " a frame's state swap must end where it began"
             )
         if graphs is None:
-            graphs = wp.get_device(self.device).is_cpu or c.self_contact_detection != "moved"
+            graphs = (
+                wp.get_device(self.device).is_cpu
+                or c.self_contact_detection != "moved"
+                or wp.is_conditional_graph_supported()
+            )
         self._use_graphs = graphs and cfg.substeps % 2 == 0
         self.diverged = np.zeros(self.world_count, dtype=bool)
         self._speeds = np.zeros(self.world_count)  # largest particle speed per world, m/s
@@ -449,6 +455,9 @@ class GarmentSim:
            no further where the carried cloth meets the cloth laid under it, as
            :meth:`pick_place`); release, settle.
 
+        With ``gripper.fling_centre`` the grippers carry the lifted garment to the table's
+        centre before stretching it (2), so that it is laid down centred there.
+
         The swing (3, 4) runs at ``fling_froude`` x sqrt(g x hanging length), at most
         ``fling_speed`` (the worlds move in lockstep: the largest garment sets the speed).
 
@@ -538,6 +547,9 @@ class GarmentSim:
         axis = axis / (np.linalg.norm(axis) + 1e-9)
         ahead = np.array([-axis[1], axis[0]])
         ahead = ahead if ahead @ (q[:, :2].mean(axis=0) - mid) >= 0 else -ahead
+        if g.fling_centre:  # the laid cloth (hang long, ahead of where the grippers end,
+            # fling_back x hang behind the grasp line) centred on the table's centre
+            mid = ahead * (g.fling_back * hang - hang / 2)
         ends = [mid - axis * width / 2, mid + axis * width / 2]
         plan = {
             "hang_length": hang,
