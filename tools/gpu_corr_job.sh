@@ -10,6 +10,9 @@
 #     data.selfplay.worlds=184" bash tools/gpu_corr_job.sh dense dense_wo_cd dense_wo_co dense_wo_c2f
 #     # the ablation table (all negatives) on the 170 x 3 data, the four trained at once
 #   STEPS=N: N training steps, validated every N / 4 (four points on the learning curve)
+#   EXTRA="data.garments.train=500 data.selfplay.states=5 data.selfplay.held_out_states=3 \
+#     data.selfplay.worlds=512" bash tools/gpu_corr_job.sh generate    # one call, then at once
+#   STEPS=1600 EXTRA="<the same>" bash tools/gpu_corr_job.sh dense     # the next: trains on it
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -83,6 +86,16 @@ train() {  # name
     [ -n "${IMPORTED:-}" ] && summary $run/on_imported/metrics.json imported; } > $OUT/$name.txt
 }
 
+generate() {  # the self-play data alone (job "generate"), so that a data set too large for one
+  # call is made in one call and trained on in the next, on the same warm machine (the data
+  # stay under $R; generation resumes where a call that ran out of time stopped)
+  local t0=$(date +%s)
+  python3 -m ugm.data.generate category=tops experiment=${EXPERIMENT:-gpu_quick} \
+    paths.root_dir=$R hydra.run.dir=$R/outputs/generate ${EXTRA:-} > $OUT/generate.log 2>&1
+  echo "generate: rc=$? $(($(date +%s) - t0)) s $(grep -oE 'self-play: 100%[^]]*]' $OUT/generate.log | tail -1)" \
+    > $OUT/generate.txt
+}
+
 imported() {  # name, ckpt: the checkpoint on the imported garments' self-play shards
   local run=$R/outputs/$1 sp=$R/imported
   if [ ! -d $sp/done ]; then
@@ -101,7 +114,7 @@ if [ "${PARALLEL:-0}" = 1 ] && [ $# -gt 1 ]; then
   for job in "${@:2}"; do train $job & done
   wait
 else
-  for job in "$@"; do train $job; done
+  for job in "$@"; do if [ $job = generate ]; then generate; else train $job; fi; done
 fi
 for job in "$@"; do cat $OUT/$job.txt >> $OUT/table.txt; done
 cat $OUT/table.txt
