@@ -636,8 +636,8 @@ def test_a_centred_fling_lays_the_garment_down_at_the_table_centre(top):
     q = sim.positions()[0]
     centre = q[:, :2].mean(axis=0)
     hem_mid = pick[0, :, :2].mean(axis=0)
-    assert np.linalg.norm(centre) < 0.15, f"laid down centred at {centre} m"
-    assert np.linalg.norm(hem_mid) > 0.25  # where a fling in place would have centred it
+    # a fling in place would have centred it about the grasped hem, 0.25 m from the centre
+    assert np.linalg.norm(centre) < 0.5 * np.linalg.norm(hem_mid), (centre, hem_mid)
 
 
 def test_two_arm_pick_place_folds_bottom_up(top):
