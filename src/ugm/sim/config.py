@@ -188,11 +188,12 @@ class GripperConfig:
             from); ``"hanging"``, as measured once lifted: the grippers' height less the
             garment's lowest point, so that a garment lifted on (a crumpled one hangs
             longer than it lies) is laid down along a slope as long as it hangs.
-        fling_centre: once lifted, the grippers carry the garment to the table's centre
-            before they stretch it, so that it is laid down centred there (FlingBot's fixed
-            fling position); otherwise it is flung where it was grasped and each fling lays
-            it about half its length towards the grasped edge, until it leaves the
-            camera's view.
+        fling_centre: once the garment hangs free (lifted, stretched), the grippers carry it
+            to the table's centre before the swing, so that it is laid down centred there
+            (FlingBot's fixed fling position), the carry timed to a whole number of the
+            garment's swing periods so that it arrives still; otherwise it is flung where it
+            was grasped, and each fling lays it about half its length towards the grasped
+            edge, until it leaves the camera's view.
     """
 
     grasp: str = "topmost"
@@ -211,7 +212,7 @@ class GripperConfig:
     fling_forward: float = 0.5
     fling_back: float = 0.5
     fling_reach: str = "flat"
-    fling_centre: bool = False
+    fling_centre: bool = True
 
 
 @dataclass(frozen=True)

@@ -455,8 +455,8 @@ class GarmentSim:
            no further where the carried cloth meets the cloth laid under it, as
            :meth:`pick_place`); release, settle.
 
-        With ``gripper.fling_centre`` the grippers carry the lifted garment to the table's
-        centre before stretching it (2), so that it is laid down centred there.
+        With ``gripper.fling_centre`` the grippers carry the garment, once it hangs free (2),
+        to the table's centre before the swing, so that it is laid down centred there.
 
         The swing (3, 4) runs at ``fling_froude`` x sqrt(g x hanging length), at most
         ``fling_speed`` (the worlds move in lockstep: the largest garment sets the speed).
@@ -504,12 +504,17 @@ class GarmentSim:
             plans[w]["lift_height"] = float(raised[w, 0, 2])
             if g.fling_reach == "hanging":  # the swing sized by how far it hangs now
                 plans[w].update(self._swing(plans[w], raised[w, 0, 2] - lowest[w]))
-            for key in ("spread", "forward"):
+            for key in ("spread", "carried", "forward"):
                 plans[w][key] = [[*p[:2], raised[w, 0, 2]] for p in plans[w][key]]
         spread = np.array([p["spread"] for p in plans])
+        carried = np.array([p["carried"] for p in plans])
+        if g.fling_centre and acting.any():  # hanging free now: carried to the table's centre
+            hanging = float((raised[:, 0, 2] - lowest)[acting].max())
+            speed = self._carry_speed(spread, carried, hanging, acting)
+            frames += self._drive(spread, [spread, carried, carried], speed, acting)
         forward = np.array([p["forward"] for p in plans])
         laid = np.array([p["laid"] for p in plans])
-        frames += self._drive(spread, [spread, forward, laid], swing_speed, acting)
+        frames += self._drive(carried, [carried, forward, laid], swing_speed, acting)
         frames += self._release(settle=settle)
         results = self._results(pick, laid, valid, reasons, frames, active=acting)
         for w in np.flatnonzero(acting):
@@ -518,6 +523,18 @@ class GarmentSim:
                 results[w].measured = {k: float(plans[w][k]) for k in keep}
                 results[w].measured["swing_speed"] = float(swing_speed)
         return results
+
+    def _carry_speed(self, start, end, hang: float, acting: np.ndarray) -> float:
+        """Speed, m/s, of the carry from ``start`` to ``end`` ((W, 2, 3), m) of a garment hanging
+        ``hang`` m below the grippers: as fast as lets it last a whole number of the garment's
+        swing periods, at most ``gripper.speed`` (a sheet hanging from its top edge swings as a
+        rod, period 2 pi sqrt(2 hang / 3 g)), so that it arrives without swinging, as a
+        crane's load does."""
+        g = self.config.gripper
+        longest = float(np.linalg.norm((end - start)[acting], axis=-1).max())
+        period = 2 * math.pi * math.sqrt(2 * hang / (3 * GRAVITY))
+        swings = max(1, math.ceil(longest / (g.speed * period)))
+        return max(longest / (swings * period), 1e-3)
 
     def _lowest_free(self, slot: np.ndarray) -> np.ndarray:
         """(W,) height of each world's lowest particle not held by a gripper, m."""
@@ -547,17 +564,19 @@ class GarmentSim:
         axis = axis / (np.linalg.norm(axis) + 1e-9)
         ahead = np.array([-axis[1], axis[0]])
         ahead = ahead if ahead @ (q[:, :2].mean(axis=0) - mid) >= 0 else -ahead
+        ends = [mid - axis * width / 2, mid + axis * width / 2]
+        swing_mid = mid
         if g.fling_centre:  # the laid cloth (hang long, ahead of where the grippers end,
             # fling_back x hang behind the grasp line) centred on the table's centre
-            mid = ahead * (g.fling_back * hang - hang / 2)
-        ends = [mid - axis * width / 2, mid + axis * width / 2]
+            swing_mid = ahead * (g.fling_back * hang - hang / 2)
         plan = {
             "hang_length": hang,
             "lift_height": h,
             "stretch": width / max(flat_width, 1e-9),
             "lifted": [[*pick[k, :2], h] for k in range(2)],
             "spread": [[*ends[k], h] for k in range(2)],
-            "ends": ends,
+            "carried": [[*(ends[k] - mid + swing_mid), h] for k in range(2)],
+            "ends": [ends[k] - mid + swing_mid for k in range(2)],
             "ahead": ahead,
         }
         return plan | self._swing(plan, hang)

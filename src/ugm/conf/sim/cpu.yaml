@@ -13,3 +13,4 @@ settle_frames: 20
 gripper:
   speed: 1.2
   fling_speed: 1.0   # a 1.6 m/s swing at 300 substeps/s leaves a flung top folded over itself
+  fling_centre: false  # a tiny top stays in view flung in place, and unfolds as often (benchmarks)

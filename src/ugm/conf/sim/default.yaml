@@ -54,7 +54,7 @@ gripper:
   fling_forward: 0.5   # forward swing, x the hanging length
   fling_back: 0.5      # pull back while lowering, x the hanging length
   fling_reach: flat    # flat | hanging: the length that sizes the swing (see GripperConfig)
-  fling_centre: false  # carry the lifted garment to the table's centre and fling it there
+  fling_centre: true   # carry the lifted garment to the table's centre and fling it there
 rack: null
 camera:
   height: 2.5
