@@ -98,6 +98,30 @@ def test_unfold_runs_with_oracle_and_random(unfold_runs):
         assert not (run_dir / "rollouts" / "episode_0001.gif").exists()
 
 
+def test_an_evaluation_with_the_logger_disabled_starts_no_wandb_run(
+    unfold_runs, tmp_path, monkeypatch
+):
+    """logger.mode=disabled: the summary is written and wandb is never imported (a machine
+    without wandb, such as a bare GPU image, finishes the evaluation)."""
+    _, _, done_dir = unfold_runs["random"]
+    run_dir = tmp_path / "run"
+    shutil.copytree(done_dir, run_dir, ignore=shutil.ignore_patterns("wandb", "summary.json"))
+    monkeypatch.setitem(sys.modules, "wandb", None)  # import wandb now raises
+    cfg = compose_cfg(
+        "evaluate",
+        f"paths.root_dir={done_dir.parents[1]}",
+        *UNFOLD,
+        "policy=random",
+        "gifs=1",
+        "gif_every=8",
+        "logger.mode=disabled",
+    )
+    summary = evaluate(cfg, run_dir, progress=False)  # every episode on disk: nothing simulated
+    on_disk = json.loads((run_dir / "summary.json").read_text())
+    assert summary["episodes"] == 2 and on_disk["complete"] and not on_disk["wandb_logged"]
+    assert not (run_dir / "wandb").exists()
+
+
 def test_every_policy_starts_from_the_same_states(unfold_runs):
     starts = {
         policy: [r["metrics"]["initial_coverage"] for r in records]

@@ -16,7 +16,7 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/table.
 ROOT=${ROOT:-/tmp/ugm_eval}
 ARGS=${ARGS:-task=unfold init=RAND policy=oracle episodes=16 worlds=8}
 timeout ${LIMIT:-540} python3 -c "from ugm.tasks.cli import evaluate_main; evaluate_main()" \
-  paths.root_dir=$ROOT gifs=${GIFS:-1} gif_every=${GIF_EVERY:-6} $ARGS > $OUT/evaluate.log 2>&1
+  paths.root_dir=$ROOT logger.mode=disabled gifs=${GIFS:-1} gif_every=${GIF_EVERY:-6} $ARGS > $OUT/evaluate.log 2>&1
 echo "ugm-evaluate $ARGS: rc=$?" >> $OUT/table.txt
 run=$(dirname "$(find $ROOT -name episodes.jsonl | head -n 1)")
 if [ -n "$run" ] && [ "$run" != . ]; then

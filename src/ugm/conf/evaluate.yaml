@@ -28,7 +28,7 @@ observe_points: 10000 # points per top-down observation
 gifs: 3               # rollout GIFs of the first episodes
 gif_every: 2          # keep every n-th simulated frame in them
 logger:
-  mode: offline       # wandb mode; never needs a login
+  mode: offline       # wandb mode; never needs a login (disabled: no wandb run)
 hydra:
   run:
     dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}-${init}-${ablation}-seed${seed}${ugm_split_tag:${split}}

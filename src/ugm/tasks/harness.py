@@ -245,9 +245,17 @@ def _report(cfg, task, summary: dict, done: dict, n_episodes: int, run_dir: Path
     path = run_dir / SUMMARY_FILE
     before = json.loads(path.read_text()) if path.is_file() else {}
     logged = complete and before.get("wandb_logged") and before.get("episodes") == n_episodes
-    if complete and not logged:
+    wandb_on = cfg.logger.get("mode", "offline") != "disabled"  # disabled: no wandb run at all
+    if complete and not logged and wandb_on:
         _log_wandb(cfg, summary, [done[e] for e in range(n_episodes)], run_dir)
-    write_json(path, {**_json_safe(summary), "complete": complete, "wandb_logged": complete})
+    write_json(
+        path,
+        {
+            **_json_safe(summary),
+            "complete": complete,
+            "wandb_logged": bool(logged) or (complete and wandb_on),
+        },
+    )
 
 
 def _log_wandb(cfg, summary: dict, records: list[dict], run_dir: Path) -> None:
