@@ -532,7 +532,7 @@ class GarmentSim:
         crane's load does."""
         g = self.config.gripper
         longest = float(np.linalg.norm((end - start)[acting], axis=-1).max())
-        period = 2 * math.pi * math.sqrt(2 * hang / (3 * GRAVITY))
+        period = 2 * math.pi * math.sqrt(2 * max(hang, 0.01) / (3 * GRAVITY))
         swings = max(1, math.ceil(longest / (g.speed * period)))
         return max(longest / (swings * period), 1e-3)
 
