@@ -91,13 +91,13 @@ class CorrespondenceLearner(L.LightningModule):
         if not self._val:
             return
         point = {"step": int(self.global_step)}
+        # every rank logs the same keys (sync_dist): not the deform parts, whose presence
+        # depends on which states a rank's few pairs drew (a rank without moved -> moved
+        # pairs left the other waiting in its reduction)
+        groups = ("deform", "object", "object_dense", "all")
         for name, parts in self._val.items():  # "ours" and the baselines
             errors = np.concatenate([e for e, _ in parts])
             kinds = np.concatenate([k for _, k in parts])
-            # every rank logs the same keys (sync_dist): not the deform parts, whose presence
-            # depends on which states a rank's few pairs drew (a rank without moved -> moved
-            # pairs left the other waiting in its reduction)
-            groups = ("deform", "object", "object_dense", "all")
             for key, value in summarize(errors, kinds, f"val/{name}/", groups).items():
                 if not key.endswith("/queries"):
                     bar = key == "val/ours/all/mean_error_cm"

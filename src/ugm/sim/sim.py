@@ -565,18 +565,18 @@ class GarmentSim:
         ahead = np.array([-axis[1], axis[0]])
         ahead = ahead if ahead @ (q[:, :2].mean(axis=0) - mid) >= 0 else -ahead
         ends = [mid - axis * width / 2, mid + axis * width / 2]
-        swing_mid = mid
-        if g.fling_centre:  # the laid cloth (hang long, ahead of where the grippers end,
-            # fling_back x hang behind the grasp line) centred on the table's centre
-            swing_mid = ahead * (g.fling_back * hang - hang / 2)
+        swing_ends = ends  # where the swing starts: where the garment was stretched, or
+        if g.fling_centre:  # where the laid cloth (hang long, ahead of where the grippers end,
+            # fling_back x hang behind the grasp line) is centred on the table's centre
+            swing_ends = [e - mid + ahead * (g.fling_back * hang - hang / 2) for e in ends]
         plan = {
             "hang_length": hang,
             "lift_height": h,
             "stretch": width / max(flat_width, 1e-9),
             "lifted": [[*pick[k, :2], h] for k in range(2)],
             "spread": [[*ends[k], h] for k in range(2)],
-            "carried": [[*(ends[k] - mid + swing_mid), h] for k in range(2)],
-            "ends": [ends[k] - mid + swing_mid for k in range(2)],
+            "carried": [[*swing_ends[k], h] for k in range(2)],
+            "ends": swing_ends,
             "ahead": ahead,
         }
         return plan | self._swing(plan, hang)
