@@ -13,6 +13,7 @@
 #   EXTRA="data.garments.train=500 data.selfplay.states=5 data.selfplay.held_out_states=3 \
 #     data.selfplay.worlds=512" bash tools/gpu_corr_job.sh generate    # one call, then at once
 #   STEPS=1600 EXTRA="<the same>" bash tools/gpu_corr_job.sh dense     # the next: trains on it
+#   LIMIT=S: the generate job stops after S seconds (0: never), so that the call returns
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -90,7 +91,7 @@ generate() {  # the self-play data alone (job "generate"), so that a data set to
   # call is made in one call and trained on in the next, on the same warm machine (the data
   # stay under $R; generation resumes where a call that ran out of time stopped)
   local t0=$(date +%s)
-  python3 -m ugm.data.generate category=tops experiment=${EXPERIMENT:-gpu_quick} \
+  timeout ${LIMIT:-0} python3 -m ugm.data.generate category=tops experiment=${EXPERIMENT:-gpu_quick} \
     paths.root_dir=$R hydra.run.dir=$R/outputs/generate ${EXTRA:-} > $OUT/generate.log 2>&1
   echo "generate: rc=$? $(($(date +%s) - t0)) s $(grep -oE 'self-play: 100%[^]]*]' $OUT/generate.log | tail -1)" \
     > $OUT/generate.txt
