@@ -91,12 +91,6 @@ results = sim.fling(pick)
 q = sim.positions()
 after = [metrics.coverage(q[w], g) for w, g in enumerate(garments)]
 t_end = time.time()
-if recorder:
-    recorder.keep(sim)
-    name = "-".join([pair, *overrides]).replace("/", "_")
-    for w in recorder.frames:
-        out = f"{os.environ['GIF']}/{starts[w]}-{seeds[w % len(seeds)]}-{name}.gif"
-        write_animation(recorder.frames[w], garments[w], out)
 line = json.dumps(
     {
         "profile": profile,
@@ -131,3 +125,9 @@ print(line, flush=True)
 if os.environ.get("OUT"):
     with open(os.environ["OUT"], "a") as f:
         f.write(line + "\n")
+if recorder:  # after the line: rendering default-resolution frames takes minutes
+    recorder.keep(sim)
+    name = "-".join([pair, *overrides]).replace("/", "_")
+    for w in recorder.frames:
+        out = f"{os.environ['GIF']}/{starts[w]}-{seeds[w % len(seeds)]}-{name}.gif"
+        write_animation(recorder.frames[w], garments[w], out)

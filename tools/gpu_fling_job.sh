@@ -13,7 +13,7 @@ source tools/gpu_env.sh
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/table.txt
 export PROFILE=${PROFILE:-default} STATES=${STATES:-/tmp/fling_states.npz} OUT_LINES=$OUT/fling.jsonl
 export GIF=/tmp/fling_gifs GIF_WORLDS=${GIF_WORLDS:-"0 4"}
-mkdir -p $GIF
+mkdir -p $GIF && rm -f /tmp/fling_*.log
 START=${START:-both} PAIR=${PAIR:-hem_corner}
 if [ ! -f "$STATES" ]; then
   OUT=$OUT_LINES timeout ${LIMIT:-560} python3 tools/fling_table.py $START $PAIR > $OUT/states.log 2>&1
