@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import subprocess
 import sys
 import time
 
+import lightning as L
 import numpy as np
 import pytest
 import torch
@@ -20,6 +22,7 @@ from ugm.learn import (
     CrossObject,
     Descriptor,
 )
+from ugm.learn.learner import lr_scale
 from ugm.learn.phases import gather_points
 
 SMALL = {"centres": [256, 64, 16, 4], "neighbours": [32, 32, 16, 4]}
@@ -109,6 +112,36 @@ def test_phase_terms(batch):
     with pytest.raises(ValueError, match="negatives must be one of"):
         CrossObject(negatives="hard")
     assert CoarseToFine(start=0.8).active(80, 100) and not CoarseToFine(start=0.8).active(79, 100)
+
+
+def test_the_learning_rate_warms_up_then_follows_its_schedule(batch):
+    cosine = {"schedule": "cosine", "warmup_steps": 10, "total_steps": 110, "floor": 0.1}
+    scales = [lr_scale(step, **cosine) for step in range(111)]
+    assert scales[0] == pytest.approx(0.1) and scales[9] == pytest.approx(1.0)  # linear warm-up
+    assert all(a >= b for a, b in itertools.pairwise(scales[9:]))  # then only down
+    assert scales[60] == pytest.approx(0.55) and scales[110] == pytest.approx(0.1)
+    assert lr_scale(500, schedule="constant", warmup_steps=0, total_steps=10, floor=0.1) == 1.0
+    # in a run the optimiser follows it step by step, down to the floor at max_steps
+    learner = CorrespondenceLearner(model=SMALL, lr=1e-3, lr_schedule="cosine", lr_floor=0.5)
+    loader = torch.utils.data.DataLoader([batch] * 4, batch_size=None)
+    trainer = L.Trainer(
+        max_steps=4,
+        accelerator="cpu",
+        callbacks=[CrossDeformation()],
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+    )
+    trainer.fit(learner, train_dataloaders=loader)
+    assert trainer.optimizers[0].param_groups[0]["lr"] == pytest.approx(0.5e-3)
+    for bad, match in [
+        ({"lr_schedule": "step"}, "trainer.lr_schedule must be one of"),
+        ({"warmup_steps": -1}, "trainer.warmup_steps must be >= 0"),
+        ({"lr_floor": 2.0}, "trainer.lr_floor must be a fraction"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            CorrespondenceLearner(model=SMALL, **bad)
 
 
 def test_checkpoint_is_plain_data_and_loads(smoke_run, smoke_shards):

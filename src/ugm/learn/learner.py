@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import functools
+import math
+
 import lightning as L
 import numpy as np
 import torch
@@ -11,13 +14,30 @@ from ugm.learn.correspondence import batch_errors, summarize
 from ugm.learn.phases import Phase
 from ugm.models import PointNet2
 
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def lr_scale(
+    step: int, *, schedule: str, warmup_steps: int, total_steps: int, floor: float
+) -> float:
+    """The learning rate at optimiser step ``step`` as a fraction of the peak: a linear warm-up
+    over ``warmup_steps``, then ``constant`` (1) or ``cosine`` (half a cosine from 1 down to
+    ``floor`` at ``total_steps``)."""
+    warm = min(1.0, (step + 1) / warmup_steps) if warmup_steps > 0 else 1.0
+    if schedule == "constant":
+        return warm
+    progress = min(max((step - warmup_steps) / max(total_steps - warmup_steps, 1), 0.0), 1.0)
+    return warm * (floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
 
 class CorrespondenceLearner(L.LightningModule):
     """Learns 512-d per-point features whose cosine similarity finds corresponding points.
 
     Args:
         model: PointNet2 keyword arguments (``conf/model``).
-        lr, weight_decay: Adam settings.
+        lr, weight_decay: Adam settings (``lr`` the peak learning rate).
+        lr_schedule: ``constant`` (the paper's) or ``cosine`` (down to ``lr_floor x lr`` at the
+            run's last step), after a linear warm-up over ``warmup_steps`` (see :func:`lr_scale`).
         temperature: InfoNCE temperature tau.
         category: the garment category.
         data: the self-play directory trained on.
@@ -38,6 +58,9 @@ class CorrespondenceLearner(L.LightningModule):
         model: dict | None = None,
         lr: float = 1e-3,
         weight_decay: float = 1e-5,
+        lr_schedule: str = "constant",
+        warmup_steps: int = 0,
+        lr_floor: float = 0.1,
         temperature: float = 0.1,
         category: str = "tops",
         data: str | None = None,
@@ -47,6 +70,14 @@ class CorrespondenceLearner(L.LightningModule):
         ablation: str = "full",
     ) -> None:
         super().__init__()
+        if lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"trainer.lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}"
+            )
+        if warmup_steps < 0:
+            raise ValueError(f"trainer.warmup_steps must be >= 0, got {warmup_steps!r}")
+        if not 0.0 <= lr_floor <= 1.0:
+            raise ValueError(f"trainer.lr_floor must be a fraction in [0, 1], got {lr_floor!r}")
         self.save_hyperparameters()
         self.model = PointNet2(**(model or {}))
         self.temperature = temperature
@@ -79,6 +110,7 @@ class CorrespondenceLearner(L.LightningModule):
         for name, term in terms.items():
             self.log(f"train/loss_{name}", term)
         self.log("train/loss", total, prog_bar=True)
+        self.log("train/lr", self.trainer.optimizers[0].param_groups[0]["lr"])
         return total
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
@@ -114,6 +146,19 @@ class CorrespondenceLearner(L.LightningModule):
         self.learning_curve = list(checkpoint.get("learning_curve", []))
 
     def configure_optimizers(self):
-        return torch.optim.Adam(
-            self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay
+        h = self.hparams
+        optimiser = torch.optim.Adam(self.parameters(), lr=h.lr, weight_decay=h.weight_decay)
+        if h.lr_schedule == "constant" and h.warmup_steps == 0:
+            return optimiser
+        scale = functools.partial(
+            lr_scale,
+            schedule=h.lr_schedule,
+            warmup_steps=h.warmup_steps,
+            total_steps=self.trainer.max_steps,
+            floor=h.lr_floor,
         )
+        scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, scale)
+        return {
+            "optimizer": optimiser,
+            "lr_scheduler": {"scheduler": scheduler, "interval": "step"},
+        }

@@ -10,6 +10,9 @@ devices: 1
 strategy: auto
 precision: bf16-mixed     # on a GPU; the CPU profiles use 32
 log_every_n_steps: 50
-lr: 1.0e-3
+lr: 1.0e-3                # Adam's peak learning rate
+lr_schedule: constant     # constant (the paper's) | cosine (down to lr_floor x lr at max_steps)
+warmup_steps: 0           # linear warm-up from lr / warmup_steps
+lr_floor: 0.1             # cosine: the last step's learning rate, x lr
 weight_decay: 1.0e-5
 temperature: 0.1          # InfoNCE tau
