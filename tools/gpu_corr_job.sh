@@ -13,7 +13,11 @@
 #   EXTRA="data.garments.train=500 data.selfplay.states=5 data.selfplay.held_out_states=3 \
 #     data.selfplay.worlds=512" bash tools/gpu_corr_job.sh generate    # one call, then at once
 #   STEPS=1600 EXTRA="<the same>" bash tools/gpu_corr_job.sh dense     # the next: trains on it
-#   LIMIT=S: the generate job stops after S seconds (0: never), so that the call returns
+#   LIMIT=S: a job stops after S seconds (0: never), so that the call returns; the next call
+#     with the same arguments on the warm machine resumes it (generation from its shards,
+#     training from its last checkpoint, every trainer.checkpoint_every_steps), e.g. 6,000 steps
+#     over three calls: LIMIT=560 STEPS=6000 EXTRA="<the data's> trainer.lr_schedule=cosine" \
+#     bash tools/gpu_corr_job.sh dense    # the same command in each call
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -66,7 +70,7 @@ PY
 
 train() {  # name
   local name=$1 run=$R/outputs/$1 t0=$(date +%s)
-  python3 -m ugm.train category=tops experiment=${EXPERIMENT:-gpu_quick} logger.wandb.mode=disabled \
+  timeout ${LIMIT:-0} python3 -m ugm.train category=tops experiment=${EXPERIMENT:-gpu_quick} logger.wandb.mode=disabled \
     paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS trainer.steps_per_epoch=$((STEPS / 4))} ${EXTRA:-} $(overrides $name) \
     > $OUT/$name.log 2>&1
   local rc=$? t1=$(date +%s)
