@@ -201,6 +201,19 @@ def test_training_resumes_after_a_crash(smoke_run):
     assert torch.load(done[0], weights_only=True)["global_step"] == 18
 
 
+def test_a_run_cut_off_resumes_in_its_own_run_directory(tmp_path):
+    from ugm.train import resumable_checkpoint
+
+    run = tmp_path / "outputs" / "dense"  # hydra.run.dir, the same on the second call
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "run_key.txt").write_text("abc\n")
+    (run / "checkpoints" / "last.ckpt").write_bytes(b"")
+    assert resumable_checkpoint(run, "abc") == run / "checkpoints" / "last.ckpt"
+    assert resumable_checkpoint(run, "other") is None  # another config starts afresh
+    (run / "model.ckpt").write_bytes(b"")
+    assert resumable_checkpoint(run, "abc") is None  # a finished run is not resumed
+
+
 def test_ddp_on_two_cpu_processes(smoke_run):
     root, *_ = smoke_run
     proc = _ugm_train(

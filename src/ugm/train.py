@@ -50,13 +50,14 @@ def run_key(cfg: DictConfig) -> str:
 
 
 def resumable_checkpoint(run_dir: Path, key: str) -> Path | None:
-    """The newest ``last.ckpt`` of an unfinished earlier run with the same key, if any."""
+    """The newest ``last.ckpt`` of an unfinished earlier run with the same key, if any: in
+    another run directory beside ``run_dir`` (Hydra's are timestamped) or in ``run_dir`` itself
+    (a run directory given with ``hydra.run.dir``, run again after it was cut off)."""
     found = []
     for other in run_dir.parent.glob("*/run_key.txt"):
         candidate = other.parent / "checkpoints" / "last.ckpt"
         if (
-            other.parent != run_dir
-            and other.read_text().strip() == key
+            other.read_text().strip() == key
             and candidate.is_file()
             and not (other.parent / "model.ckpt").is_file()
         ):
