@@ -190,23 +190,6 @@ def test_unfold_flings_the_best_scored_pair_and_breaks_ties_by_preference():
     assert corners.prefer == ("bottom_corners",)
     assert corners.choose_pairs(episodes, tied).tolist() == [2, 2]
     assert corners.choose_pairs(episodes, scored).tolist() == [0, 0]
-    # spread: the tied pair whose chosen points lie farthest apart for their flat distance
-    q = g.vertices.astype(np.float64)
-    names = [name for _, a, b in PAIRS["tops"] for name in (a, b)]
-    points = np.stack([np.stack([q[g.keypoints[n]] for n in names])] * 2)  # (2, 8, 3) flat
-    points[:, 5] = points[:, 4] + [0.02, 0.0, 0.0]  # the bottom corners folded onto each other
-    points[:, 3] = points[:, 2] + 0.5 * (points[:, 3] - points[:, 2])  # the sleeve ends half
-    spread = default.configure(tie_break="spread")
-    # shoulders and sleeve middles laid out (ratio 1), sleeve ends 0.5, bottom corners ~0:
-    # of the two laid out, the first of prefer
-    assert spread.choose_pairs(episodes, np.zeros((2, 8)), points).tolist() == [3, 3]
-    points[:, 7] = points[:, 6]  # the sleeve middles folded too: the shoulders, laid out
-    assert spread.choose_pairs(episodes, np.zeros((2, 8)), points).tolist() == [0, 0]
-    assert spread.choose_pairs(episodes, scored, points).tolist() == [0, 0]  # scores first
-    with pytest.raises(ValueError, match="needs the chosen points"):
-        spread.choose_pairs(episodes, tied)
-    with pytest.raises(ValueError, match="tie_break must be one of"):
-        default.configure(tie_break="widest")
     tied[1, 4] = -0.01  # world 1: the bottom corners not quite found either
     both = unfold.configure(prefer=["bottom_corners", "sleeve_middles"])
     assert both.choose_pairs(episodes, tied).tolist() == [2, 3]

@@ -3,9 +3,7 @@
 Four candidate grasp pairs per category; the pair whose two points the policy scores best
 (mean score) is flung; of those tied, the first of ``prefer`` (by default the bottom corners,
 then the sleeve middles, then the waist corners: the pairs whose flings spread tops, the dress
-and the trousers, measured in docs/benchmarks.md), else the widest; or, with
-``tie_break="spread"``, the pair whose two chosen points lie farthest apart now for their
-distance on the flat garment (the edge between them the least folded). At most ``max_flings``
+and the trousers, measured in docs/benchmarks.md), else the widest. At most ``max_flings``
 flings, stopping early once the normalised coverage exceeds ``stop_coverage``; success when the
 final normalised coverage exceeds ``success_coverage``.
 """
@@ -42,9 +40,6 @@ PAIRS = {
 }
 
 
-TIE_BREAKS = ("prefer", "spread")
-
-
 @dataclass(frozen=True)
 class Unfold(Task):
     """Fling to unfold.
@@ -57,8 +52,6 @@ class Unfold(Task):
         prefer: pair names (``PAIRS``) flung first among tied pairs, in this order; tied pairs
             not named go by width (the widest first). Names of another category's pairs are
             skipped (trousers have no bottom corners). Empty: the widest of the tie.
-        tie_break: ``prefer`` (the above) or ``spread``: among tied pairs, the largest ratio of
-            the chosen points' distance now (in the table plane) to their flat distance.
     """
 
     max_flings: int = 3
@@ -66,7 +59,6 @@ class Unfold(Task):
     success_coverage: float = 0.85
     tie_tolerance: float = 1e-6
     prefer: tuple[str, ...] = ("bottom_corners", "sleeve_middles", "waist_corners")
-    tie_break: str = "prefer"
 
     summary_metrics: ClassVar[dict[str, str]] = {
         "mean_coverage": "coverage",
@@ -80,10 +72,6 @@ class Unfold(Task):
         # one name from the command line (task.params.prefer=bottom_corners) or a list
         prefer = (self.prefer,) if isinstance(self.prefer, str) else tuple(self.prefer)
         object.__setattr__(self, "prefer", prefer)
-        if self.tie_break not in TIE_BREAKS:
-            raise ValueError(
-                f"unfold tie_break must be one of {TIE_BREAKS}, got {self.tie_break!r}"
-            )
 
     def stages(self, category: str) -> tuple[Stage, ...]:
         self.check_category(category)
@@ -101,7 +89,7 @@ class Unfold(Task):
     def act(self, episodes: Episodes, stage_index: int, points, scores):
         pairs = PAIRS[episodes.category]
         W = episodes.world_count
-        best = self.choose_pairs(episodes, scores, points)  # (W,)
+        best = self.choose_pairs(episodes, scores)  # (W,)
         pick = points.reshape(W, len(pairs), 2, 3)[np.arange(W), best]  # (W, 2, 3)
         for w in np.flatnonzero(episodes.active):
             episodes.info[w].setdefault("pairs", []).append(pairs[best[w]][0])
@@ -125,14 +113,12 @@ class Unfold(Task):
             params["speed"] = sim_config.gripper.fling_speed
         return Primitive("fling", {"pick0": pick[0], "pick1": pick[1]}, params)
 
-    def choose_pairs(self, episodes: Episodes, scores, points=None) -> np.ndarray:
+    def choose_pairs(self, episodes: Episodes, scores) -> np.ndarray:
         """(W,) index into the category's pairs of the pair each world flings: the best mean
         score; among pairs within ``tie_tolerance`` of it, the first of ``prefer`` tied, else
-        the widest (the pair whose keypoints lie farthest apart on the flat garment); with
-        ``tie_break="spread"`` the tied pair whose chosen points (``points``, (W, 2 x pairs, 3)
-        m) lie farthest apart for their flat distance. A learned policy's scores rarely tie;
-        the oracle's do (every point found within an edge scores 0), and then this is its
-        choice."""
+        the widest (the pair whose keypoints lie farthest apart on the flat garment). A learned
+        policy's scores rarely tie; the oracle's do (every point found within an edge scores
+        0), and then this is its choice."""
         pairs = PAIRS[episodes.category]
         names = [name for name, _, _ in pairs]
         known = {name for category_pairs in PAIRS.values() for name, _, _ in category_pairs}
@@ -147,19 +133,10 @@ class Unfold(Task):
         W = episodes.world_count
         mean = self.pair_scores(np.asarray(scores).reshape(W, 2 * len(pairs)))  # (W, pairs)
         out = np.zeros(W, dtype=np.int64)
-        if self.tie_break == "spread":
-            if points is None:
-                raise ValueError("unfold tie_break=spread needs the chosen points")
-            pair_points = np.asarray(points, dtype=np.float64).reshape(W, len(pairs), 2, 3)
-            now = np.linalg.norm(pair_points[:, :, 0, :2] - pair_points[:, :, 1, :2], axis=-1)
         for w, g in enumerate(episodes.garments):
             width = np.array([np.linalg.norm(flat_xy(a, g) - flat_xy(b, g)) for _, a, b in pairs])
             tied = mean[w] >= mean[w].max() - self.tie_tolerance
-            if self.tie_break == "spread":  # by how far the edge is laid out, then rank
-                key = (rank, now[w] / np.maximum(width, 1e-9))
-            else:  # by rank, then width
-                key = (width, rank)
-            order = np.lexsort(key)  # ascending by the last key, then the first: the last wins
+            order = np.lexsort((width, rank))  # ascending by rank, then width: the last wins
             out[w] = int(order[tied[order]][-1])
         return out
 

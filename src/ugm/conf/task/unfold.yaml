@@ -9,6 +9,3 @@ params:
   # grasp pairs flung first when scores tie (the oracle's do), in order; another category's
   # names are skipped; []: the widest tied pair. Why these: docs/benchmarks.md
   prefer: [bottom_corners, sleeve_middles, waist_corners]
-  # prefer (the above) | spread: of tied pairs, the one whose chosen points lie farthest
-  # apart now for their flat distance (the edge between them least folded)
-  tie_break: prefer
