@@ -156,8 +156,10 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         ablation=ablation_name(phase_names),
     )
     key = run_key(cfg)
-    (run_dir / "run_key.txt").write_text(key + "\n")
+    # looked up before this run's key is written: a checkpoint left in run_dir by a run of
+    # another config must not pass for this one's
     resume = resumable_checkpoint(run_dir, key) if cfg.resume == "auto" else cfg.resume
+    (run_dir / "run_key.txt").write_text(key + "\n")
     if resume:
         log.info("resuming from %s", resume)
     loggers = make_loggers(cfg, run_dir, ablation=ablation_name(phase_names))
