@@ -236,10 +236,16 @@ def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
     from ugm import conf
     from ugm.learn.evaluate import run_eval
 
-    _, _, _, out = smoke_run
+    _, smoke_cfg, _, out = smoke_run
     cfg = conf.compose("eval_corr", [f"ckpt={out['ckpt']}", "pairs=6"])
     metrics = run_eval(cfg, tmp_path)
     assert metrics["ours/deform/queries"] > 0 and "geometric/object/mean_error_cm" in metrics
+    # each method against geometry on the same queries, with its interval over the garments
+    ratio = metrics["ours/deform/mean_error_cm"] / metrics["geometric/deform/mean_error_cm"]
+    assert metrics["ours/deform/vs_geometric"] == pytest.approx(ratio, rel=1e-4)
+    low, high = metrics["ours/deform/vs_geometric_low"], metrics["ours/deform/vs_geometric_high"]
+    assert low <= metrics["ours/deform/vs_geometric"] <= high
+    assert 1 <= metrics["deform/garments"] <= smoke_cfg.data.garments.test
     assert (tmp_path / "metrics.json").is_file() and (tmp_path / "correspondence.png").is_file()
     from ugm.report import find_runs, read_run
 
@@ -295,6 +301,27 @@ def test_wandb_logger_stays_offline_after_another_run_in_the_process(tmp_path):
         assert logger.experiment.settings.mode == "offline"
     finally:
         logger.experiment.finish()
+
+
+def test_the_ratio_to_geometry_is_resampled_by_garment():
+    from ugm.learn.correspondence import ratio_interval
+
+    rng = np.random.default_rng(0)
+    reference = rng.uniform(0.05, 0.15, size=300)  # (Q,) m
+    garments = np.repeat(np.arange(6), 50)  # 6 garments x 50 queries
+    # half of geometry's error everywhere: the ratio is 0.5 whatever garments are drawn
+    assert ratio_interval(0.5 * reference, reference, garments) == pytest.approx((0.5, 0.5, 0.5))
+    # half of geometry's error on five garments, twice it on one: the mean ratio is 0.75, but
+    # a draw with the bad garment three times or more (6% of draws) is above 1, so the
+    # interval spans 1
+    errors = 0.5 * reference
+    errors[garments == 5] *= 4
+    ratio, low, high = ratio_interval(errors, reference, garments)
+    assert ratio < 1 < high and low < ratio
+    # the same queries treated as independent would be narrower: resampling is by garment
+    _, low_q, high_q = ratio_interval(errors, reference, np.arange(300))
+    assert high - low > 2 * (high_q - low_q)
+    assert np.isnan(ratio_interval(np.zeros(0), np.zeros(0), np.zeros(0))).all()
 
 
 def test_deform_errors_are_split_by_whether_a_cloud_is_flat():

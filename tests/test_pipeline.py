@@ -13,6 +13,7 @@ from conftest import compose_train
 from ugm.data import make_garment_set
 from ugm.garments import CATEGORIES, Garment
 from ugm.garments.cli import main as garments_main
+from ugm.train import build_phases
 
 
 @pytest.mark.parametrize("category", CATEGORIES)
@@ -21,9 +22,15 @@ def test_config_composes_for_every_category(category):
     assert cfg.category.name == category
     assert set(cfg.data.garments) == {"train", "val", "test", "source", "source_split"}
     assert cfg.data.garments.source is None  # procedural garments unless a directory is given
-    for experiment in ("smoke", "cpu", "paper"):
+    for experiment in ("smoke", "cpu", "gpu_quick", "gpu_short", "paper"):
         cfg = compose_train(f"category={category}", f"experiment={experiment}")
         assert cfg.data.garments.train > 0
+        phases = {phase.name: phase for phase in build_phases(cfg)}  # every setting is valid
+        assert set(phases) == {"cd", "co", "c2f"}
+        dense = experiment.startswith("gpu_")  # the GPU profiles' softmax over all negatives
+        assert phases["cd"].negatives == phases["co"].negatives == ("all" if dense else "sampled")
+        # the paper's profile keeps its constant rate; the others decay it
+        assert cfg.trainer.lr_schedule == ("constant" if experiment == "paper" else "cosine")
 
 
 def test_unknown_category_is_a_clear_error():

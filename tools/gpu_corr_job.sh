@@ -1,24 +1,25 @@
 #!/usr/bin/env bash
 # GPU job for issue 12: experiment=gpu_quick end to end, then variants on the same data.
 # On the device machine, after the wheel parts are assembled into /tmp/site (DEVELOPERS.md):
-#   bash tools/gpu_corr_job.sh full dense wo_cd          # one after another (~6 min each, H200)
-#   PARALLEL=1 STEPS=1000 bash tools/gpu_corr_job.sh dense dense_yaw
-#     # the first makes the self-play data, then all train at once on the one GPU
-#   EXTRA="data.garments.train=196 data.selfplay.worlds=208" bash tools/gpu_corr_job.sh dense
-#     # EXTRA: overrides for every job (here 208 tiny tops in one simulator of 208 worlds)
-#   PARALLEL=1 STEPS=800 TRAIN_EVAL=0 EXTRA="data.garments.train=170 data.selfplay.states=3 \
-#     data.selfplay.worlds=184" bash tools/gpu_corr_job.sh dense dense_wo_cd dense_wo_co dense_wo_c2f
-#     # the ablation table (all negatives) on the 170 x 3 data, the four trained at once
+#   bash tools/gpu_corr_job.sh full paper          # one after another (~7 min each, H100)
+#     # full: gpu_quick as it is (170 tiny tops x 3 moves, all negatives, cosine rate);
+#     # paper: the same data with the paper's loss and constant rate
+#   PARALLEL=1 STEPS=800 TRAIN_EVAL=0 bash tools/gpu_corr_job.sh full wo_cd wo_co wo_c2f
+#     # the first makes the self-play data, then the others train at once on the one GPU
+#     # (here the ablation table)
+#   EXTRA="data.garments.train=500 data.selfplay.worlds=516" bash tools/gpu_corr_job.sh full
+#     # EXTRA: overrides for every job (here 500 training tops in one simulator)
 #   STEPS=N: N training steps, validated every N / 4 (four points on the learning curve)
-#   EXTRA="data.garments.train=500 data.selfplay.states=5 data.selfplay.held_out_states=3 \
-#     data.selfplay.worlds=512" bash tools/gpu_corr_job.sh generate    # one call, then at once
-#   STEPS=1600 EXTRA="<the same>" bash tools/gpu_corr_job.sh dense     # the next: trains on it
+#   EXTRA="data.garments.train=500 data.selfplay.states=5 data.selfplay.worlds=516" \
+#     bash tools/gpu_corr_job.sh generate    # one call, then at once
+#   STEPS=1600 EXTRA="<the same>" bash tools/gpu_corr_job.sh full     # the next: trains on it
 #   LIMIT=S: a job stops after S seconds (0: never), so that the call returns; the next call
 #     with the same arguments on the warm machine resumes it (generation from its shards,
 #     training from its last checkpoint, every trainer.checkpoint_every_steps), e.g. 6,000 steps
-#     over three calls: LIMIT=560 STEPS=6000 EXTRA="<the data's> trainer.lr_schedule=cosine" \
-#     bash tools/gpu_corr_job.sh dense    # the same command in each call
+#     over three calls: LIMIT=560 STEPS=6000 EXTRA="<the data's> trainer.checkpoint_every_steps=200" \
+#     bash tools/gpu_corr_job.sh full    # the same command in each call
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
+#   KEEP_CKPT=1 ...   # brings each trained model.ckpt back under $OUT (~18 MiB each)
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
 #     # --out DIR; their self-play shards are made once, on the GPU)
@@ -30,24 +31,30 @@ export WANDB_MODE=disabled WANDB_SILENT=true
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee $OUT/table.txt
 R=${R:-/tmp/r}
 STEPS=${STEPS:-}
-DENSE="+phase.cd.negatives=all +phase.co.negatives=all data.pairs.positives=128"
+# gpu_quick's own loss since 2026-12-23 (all negatives, 128 positives, cosine rate): "dense"
+# names it explicitly, "paper" is the paper's (150 sampled negatives, 20 positives, constant)
+DENSE="phase.cd.negatives=all phase.co.negatives=all data.pairs.positives=128"
+PAPER="phase.cd.negatives=sampled phase.co.negatives=sampled data.pairs.positives=20 trainer.lr_schedule=constant"
 
 overrides() {  # job name -> its overrides
   case $1 in
     full) echo "" ;;
+    paper) echo "$PAPER" ;;
     dense) echo "$DENSE" ;;
+    dense_constant) echo "$DENSE trainer.lr_schedule=constant" ;;
     dense_yaw) echo "$DENSE data.pairs.yaw_augment=180" ;;
     dense_scale) echo "$DENSE data.pairs.scale_augment=0.5" ;;
     scale) echo "data.pairs.scale_augment=0.5" ;;
     dense_yaw30) echo "$DENSE data.pairs.yaw_augment=30" ;;
     dense_deform) echo "$DENSE data.pairs.object_fraction=0.25" ;;
     dense_wd) echo "$DENSE trainer.weight_decay=1e-3" ;;
-    dense_wo_cd) echo "~phase.cd +phase.co.negatives=all data.pairs.positives=128" ;;
-    dense_wo_co) echo "~phase.co +phase.cd.negatives=all data.pairs.positives=128" ;;
+    dense_wo_cd) echo "~phase.cd phase.co.negatives=all data.pairs.positives=128" ;;
+    dense_wo_co) echo "~phase.co phase.cd.negatives=all data.pairs.positives=128" ;;
     dense_wo_c2f) echo "~phase.c2f $DENSE" ;;
     wo_cd) echo "~phase.cd" ;;
     wo_co) echo "~phase.co" ;;
     wo_c2f) echo "~phase.c2f" ;;
+    paper_scale) echo "$PAPER data.pairs.scale_augment=0.5" ;;
     *) echo "unknown job $1" >&2; return 1 ;;
   esac
 }
@@ -60,10 +67,13 @@ try:
     m = json.load(open(path))
 except Exception as e:
     print(f"  {label}: no metrics ({e})"); sys.exit()
+nan = float("nan")
 for meth in ("ours", "geometric", "nearest", "untrained"):
     print(f"  {label} {meth} " + " ".join(
-        f"{k}={m.get(f'{meth}/{k}/mean_error_cm', float('nan')):.2f}/{m.get(f'{meth}/{k}/median_error_cm', float('nan')):.2f}cm"
-        f"@5={100*m.get(f'{meth}/{k}/acc_5cm', float('nan')):.0f}%"
+        f"{k}={m.get(f'{meth}/{k}/mean_error_cm', nan):.2f}/{m.get(f'{meth}/{k}/median_error_cm', nan):.2f}cm"
+        f"@5={100*m.get(f'{meth}/{k}/acc_5cm', nan):.0f}%"
+        + (f"x{m[f'{meth}/{k}/vs_geometric']:.2f}[{m[f'{meth}/{k}/vs_geometric_low']:.2f},"
+           f"{m[f'{meth}/{k}/vs_geometric_high']:.2f}]" if f"{meth}/{k}/vs_geometric" in m else "")
         for k in ("deform", "deform_from_flat", "deform_moved", "object", "object_dense")))
 PY
 }
@@ -78,6 +88,8 @@ train() {  # name
   [ -e $OUT/learning_curve.png ] || cp $run/learning_curve.png $run/correspondence.png $OUT/ 2>/dev/null
   # the same measurement on training garments: how much of the error is generalisation
   local ckpt=$(ls $run/*.ckpt 2>/dev/null | head -1)
+  # KEEP_CKPT=1: the trained model comes back too (~18 MiB), for analyses on the CPU afterwards
+  [ -n "$ckpt" ] && [ "${KEEP_CKPT:-0}" = 1 ] && cp $ckpt $OUT/${name}_model.ckpt
   [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && python3 -m ugm.learn.evaluate ckpt=$ckpt split=train device=${EVAL_DEVICE:-cuda} \
     wandb_mode=disabled paths.root_dir=$R hydra.run.dir=$run/on_train \
     > $OUT/${name}_train.log 2>&1

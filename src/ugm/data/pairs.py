@@ -285,16 +285,17 @@ class PairDataset(torch.utils.data.Dataset):
             rng = np.random.default_rng([self.seed, i, torch.initial_seed() % 2**32, self._draws])
         kind = self._kind(rng)
         if kind == DEFORM:
-            candidates = [s for s in self.shards if s.num_states >= 2]
-            shard = candidates[rng.integers(len(candidates))]
-            i_a, i_b = rng.choice(shard.num_states, size=2, replace=False)
-            a, b = shard, shard
+            candidates = [k for k, s in enumerate(self.shards) if s.num_states >= 2]
+            j_shard = candidates[rng.integers(len(candidates))]
+            a = b = self.shards[j_shard]
+            i_a, i_b = rng.choice(a.num_states, size=2, replace=False)
         else:
             i_shard, j_shard = rng.choice(len(self.shards), size=2, replace=False)
             a, b = self.shards[i_shard], self.shards[j_shard]
             i_a, i_b = rng.integers(a.num_states), rng.integers(b.num_states)
         n = self.config.points
         pair = make_pair(view(a, i_a, n, rng), view(b, i_b, n, rng), kind, self.config, rng)
+        pair["garment_b"] = np.int64(j_shard)  # which of the shards cloud b is (for intervals)
         if self.config.yaw_augment > 0 and not self.fixed:
             for key in ("points_a", "points_b"):
                 angle = rng.uniform(-self.config.yaw_augment, self.config.yaw_augment)

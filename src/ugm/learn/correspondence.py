@@ -112,15 +112,23 @@ def batch_errors(
     *,
     dense_queries: int = 0,
     generator: torch.Generator | None = None,
-) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+) -> tuple[dict[str, tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
     """Errors (Q,) m and kinds (Q,) of every method on one batch of pairs: each network in
     ``features`` (name -> (features_a, features_b), (B, N, D) each) and each of ``BASELINES``;
     the queries are the pairs' positives plus, with ``dense_queries`` > 0, that many dense
-    cross-object queries per pair (``dense_object_queries``)."""
+    cross-object queries per pair (``dense_object_queries``).
+
+    Returns:
+        ``{method: (errors, kinds)}``, and the target garment (Q,) int64 of every query, the
+        same for every method (the batch's ``garment_b``; -1 where the batch has none), by
+        which :func:`ratio_interval` resamples.
+    """
     queries = [(batch["positive_a"], None, None, None)]
+    masks = [batch["positive_valid"]]  # (B, P) each: which queries count
     if dense_queries > 0:
         query_a, truth_b, valid = dense_object_queries(batch, dense_queries, generator)
         queries.append((query_a, truth_b, valid, OBJECT_DENSE))
+        masks.append(valid)
     matchers = {
         **{name: lambda q, f=f: feature_matches(f[0], f[1], q) for name, f in features.items()},
         **{
@@ -132,7 +140,51 @@ def batch_errors(
     for name, match in matchers.items():
         parts = [match_errors(match(q), batch, t, v, k) for q, t, v, k in queries]
         out[name] = (torch.cat([e for e, _ in parts]), torch.cat([k for _, k in parts]))
-    return out
+    garment = batch.get("garment_b")
+    if garment is None:
+        garment = torch.full_like(batch["kind"], -1)
+    garments = torch.cat([garment[:, None].expand_as(mask)[mask] for mask in masks])  # (Q,)
+    return out, garments
+
+
+def ratio_interval(
+    errors: np.ndarray,
+    reference: np.ndarray,
+    garments: np.ndarray,
+    *,
+    resamples: int = 2000,
+    level: float = 0.95,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """A method's mean error over a reference's on the same queries, with a bootstrap interval
+    over garments: the garments are drawn again with replacement (all queries of a drawn
+    garment kept), since queries of one garment share its states and are not independent.
+    With a few held-out garments the interval is wide; a ratio is below the reference's where
+    the interval's top is below 1.
+
+    Args:
+        errors, reference: (Q,) errors of the method and of the reference on the same queries.
+        garments: (Q,) the target garment of each query.
+        resamples: bootstrap draws.
+        level: the interval's coverage.
+
+    Returns:
+        (ratio, low, high): the ratio of the two means and its interval's ends; nan for all
+        three where the reference's errors sum to 0 or there are no queries.
+    """
+    errors, reference = np.asarray(errors, float), np.asarray(reference, float)
+    if not len(errors) or reference.sum() <= 0:
+        return (float("nan"),) * 3
+    ids, garment_of = np.unique(garments, return_inverse=True)  # (G,), (Q,)
+    own = np.bincount(garment_of, weights=errors, minlength=len(ids))  # (G,) summed errors
+    ref = np.bincount(garment_of, weights=reference, minlength=len(ids))  # (G,)
+    drawn = np.random.default_rng(seed).integers(len(ids), size=(resamples, len(ids)))  # (R, G)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = own[drawn].sum(axis=1) / ref[drawn].sum(axis=1)  # (R,)
+    ratios = ratios[np.isfinite(ratios)]
+    tail = 100 * (1 - level) / 2
+    low, high = np.percentile(ratios, [tail, 100 - tail]) if len(ratios) else (np.nan, np.nan)
+    return float(own.sum() / ref.sum()), float(low), float(high)
 
 
 def summarize(

@@ -24,7 +24,7 @@ from omegaconf import DictConfig
 
 from ugm._atomic import write_json
 from ugm.data.pairs import PairConfig, PairDataset
-from ugm.learn.correspondence import BASELINES, batch_errors, summarize
+from ugm.learn.correspondence import BASELINES, GROUPS, batch_errors, ratio_interval, summarize
 from ugm.models import PointNet2
 
 log = logging.getLogger("ugm.learn")
@@ -52,7 +52,11 @@ def evaluate_correspondence(
         "<method>/<kind>/acc_2cm": ..., "<method>/<kind>/acc_5cm": ...,
         "<method>/<kind>/queries": ...}`` for kinds ``deform`` (and those of its two parts,
         ``deform_from_flat`` and ``deform_moved``, that have pairs), ``object`` and
-        ``object_dense`` (when there are two garments or more) and ``all``.
+        ``object_dense`` (when there are two garments or more) and ``all``; beside them each
+        method's mean error over geometric's on the same queries with its 95% interval over
+        the garments (``"<method>/<kind>/vs_geometric"``, ``..._low``, ``..._high``, see
+        :func:`ugm.learn.correspondence.ratio_interval`) and ``"<kind>/garments"``, the
+        garments the kind's queries fall on.
     """
     kinds = ("deform", "object") if len(shards) >= 2 else ("deform",)
     dataset = PairDataset(shards, pairs, length=n_pairs, kinds=kinds, seed=seed, fixed=True)
@@ -61,19 +65,36 @@ def evaluate_correspondence(
     untrained = PointNet2(**_model_kwargs(model)).to(device).eval()
     nets = {"ours": model.to(device).eval(), "untrained": untrained}
     found: dict[str, list] = {m: [] for m in METHODS}
+    garments = []  # (Q,) per batch: each query's target garment
     generator = torch.Generator().manual_seed(seed)
     for batch in loader:
         batch = {k: v.to(device) for k, v in batch.items()}
         clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
         features = {name: net(clouds).chunk(2) for name, net in nets.items()}
-        errors = batch_errors(batch, features, dense_queries=DENSE_QUERIES, generator=generator)
-        for name, found_errors in errors.items():
+        per_method, garment = batch_errors(
+            batch, features, dense_queries=DENSE_QUERIES, generator=generator
+        )
+        for name, found_errors in per_method.items():
             found[name].append(found_errors)
-    metrics = {}
+        garments.append(garment.cpu())
+    garments = torch.cat(garments).numpy()
+    # every method answers the same queries: one label (Q,) and garment (Q,) per query
+    query_kinds = torch.cat([k for _, k in found["geometric"]]).cpu().numpy()
+    metrics, errors = {}, {}
     for name, parts in found.items():
-        errors = torch.cat([e for e, _ in parts]).float().cpu().numpy()
-        kinds_ = torch.cat([k for _, k in parts]).cpu().numpy()
-        metrics.update(summarize(errors, kinds_, prefix=f"{name}/"))
+        errors[name] = torch.cat([e for e, _ in parts]).float().cpu().numpy()  # (Q,) m
+        metrics.update(summarize(errors[name], query_kinds, prefix=f"{name}/"))
+    for kind, labels in GROUPS.items():  # every method against geometry, garments resampled
+        keep = np.isin(query_kinds, labels)
+        if not keep.any():
+            continue
+        metrics[f"{kind}/garments"] = len(np.unique(garments[keep]))
+        for name in (m for m in METHODS if m != "geometric"):
+            ratio, low, high = ratio_interval(
+                errors[name][keep], errors["geometric"][keep], garments[keep], seed=seed
+            )
+            key = f"{name}/{kind}/vs_geometric"
+            metrics[key], metrics[key + "_low"], metrics[key + "_high"] = ratio, low, high
     return metrics
 
 
@@ -90,17 +111,25 @@ def _model_kwargs(model: PointNet2) -> dict:
 def metrics_table(metrics: dict[str, float]) -> str:
     """The metrics as a small Markdown table (method x pair kind)."""
     lines = [
-        "| method | pairs | mean error (cm) | median (cm) | within 2 cm | within 5 cm |",
-        "|---|---|---|---|---|---|",
+        "| method | pairs | mean error (cm) | median (cm) | within 2 cm | within 5 cm "
+        "| x geometric [95% over garments] |",
+        "|---|---|---|---|---|---|---|",
     ]
     for method in METHODS:
         for kind in KINDS:
             key = f"{method}/{kind}"
             if f"{key}/mean_error_cm" in metrics:
+                ratio = (
+                    f"{metrics[key + '/vs_geometric']:.2f} [{metrics[key + '/vs_geometric_low']:.2f}, "
+                    f"{metrics[key + '/vs_geometric_high']:.2f}] of {metrics[kind + '/garments']}"
+                    if f"{key}/vs_geometric" in metrics
+                    else ""
+                )
                 lines.append(
                     f"| {method} | {kind} | {metrics[key + '/mean_error_cm']:.2f} | "
                     f"{metrics[key + '/median_error_cm']:.2f} | "
-                    f"{100 * metrics[key + '/acc_2cm']:.0f}% | {100 * metrics[key + '/acc_5cm']:.0f}% |"
+                    f"{100 * metrics[key + '/acc_2cm']:.0f}% | {100 * metrics[key + '/acc_5cm']:.0f}% "
+                    f"| {ratio} |"
                 )
     return "\n".join(lines)
 

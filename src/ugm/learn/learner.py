@@ -114,7 +114,8 @@ class CorrespondenceLearner(L.LightningModule):
         return total
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
-        for name, (errors, kinds) in batch_errors(batch, {"ours": self._features(batch)}).items():
+        errors_by_method, _ = batch_errors(batch, {"ours": self._features(batch)})
+        for name, (errors, kinds) in errors_by_method.items():
             self._val.setdefault(name, []).append(
                 (errors.float().cpu().numpy(), kinds.cpu().numpy())
             )

@@ -13,6 +13,11 @@ data:
   garments: {train: 192, val: 16, test: 32}
   selfplay: {states: 6, points: 10000, worlds: 80, workers: 1}
   num_workers: 12
+  pairs: {positives: 128}
+# All negatives and 128 positives a pair, as experiment=gpu_quick (the loss measured there).
+phase:
+  cd: {negatives: all}
+  co: {negatives: all}
 trainer:
   max_steps: 3000
   steps_per_epoch: 500

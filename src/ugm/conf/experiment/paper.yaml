@@ -9,3 +9,4 @@ data:
   num_workers: 6
 trainer:
   max_steps: 40000
+  lr_schedule: constant  # the paper's Adam at 1e-3 throughout (our default decays, conf/trainer)

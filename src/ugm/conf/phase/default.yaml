@@ -3,14 +3,19 @@
 #   ugm-train '~phase.cd'    (w/o CD; likewise ~phase.co, ~phase.c2f)
 # Few-shot adaptation (FA) is not here: it follows training, on a task's demonstrations
 # (ugm-adapt ckpt=... task=..., conf/adapt.yaml); its ablation is the checkpoint before it.
+# negatives: sampled (the paper's: pairs.negatives drawn per positive) or all (a softmax over
+# every point of the other cloud farther than pairs.negative_radius from the true match; the
+# GPU profiles use it: lower held-out error at the same steps, docs/benchmarks.md, issue 12)
 cd:   # cross-deformation InfoNCE (eq. 1)
   weight: 1.0
   start: 0.0
   stop: 1.0
+  negatives: sampled
 co:   # cross-object InfoNCE on skeleton points (eq. 2)
   weight: 1.0
   start: 0.0
   stop: 1.0
+  negatives: sampled
 c2f:  # coarse-to-fine: the model's own mistakes as queries, distance-weighted negatives (eq. 3)
   weight: 1.0
   start: 0.8

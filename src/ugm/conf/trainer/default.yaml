@@ -11,7 +11,9 @@ strategy: auto
 precision: bf16-mixed     # on a GPU; the CPU profiles use 32
 log_every_n_steps: 50
 lr: 1.0e-3                # Adam's peak learning rate
-lr_schedule: constant     # constant (the paper's) | cosine (down to lr_floor x lr at max_steps)
+lr_schedule: cosine       # cosine (down to lr_floor x lr at max_steps) | constant (the paper's,
+                          # experiment=paper): cosine measured lower held-out error on both
+                          # profiles (docs/benchmarks.md, issue 12)
 warmup_steps: 0           # linear warm-up from lr / warmup_steps
 lr_floor: 0.1             # cosine: the last step's learning rate, x lr
 weight_decay: 1.0e-5

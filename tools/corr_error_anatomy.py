@@ -1,0 +1,71 @@
+"""What kind of mistake a correspondence checkpoint makes on held-out pairs (issue 12).
+
+    python tools/corr_error_anatomy.py MODEL.ckpt SELFPLAY_DIR [split] [pairs]
+
+For the fixed pairs ``ugm-eval-corr`` draws (seed 0) of ``split`` (default test), every query
+whose match lands farther than 5 cm from the truth on the flat garment is put in one class, by
+the template coordinates of the predicted and the true place (x, y in [-1, 1], z the layer):
+``layer``, the same place on the other layer (front for back); ``mirror``, the place mirrored
+left for right (either layer); ``other``, anywhere else. Printed for ours and geometric, on
+deform and object pairs: the share of queries in each class and the share of the summed error
+they carry.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ugm.data import Shard
+from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset
+from ugm.learn.correspondence import _gather, feature_matches, geometric_matches
+from ugm.learn.descriptor import Descriptor
+
+NEAR = 0.15  # template units (~4 cm on a tiny top): "the same place" in template x, y
+WRONG = 0.05  # m on the flat garment: a mistake
+
+ckpt, data = sys.argv[1], Path(sys.argv[2])
+split = sys.argv[3] if len(sys.argv) > 3 else "test"
+n_pairs = int(sys.argv[4]) if len(sys.argv) > 4 else 96
+descriptor = Descriptor.load(ckpt)
+settings = dict(descriptor.hparams.get("pairs") or {}) | {"scale_augment": 0.0, "yaw_augment": 0.0}
+shards = [Shard.load(p) for p in sorted((data / split).glob("*.npz"))]
+dataset = PairDataset(shards, PairConfig.from_dict(settings), length=n_pairs, seed=0, fixed=True)
+model = descriptor.model.eval()
+found = {"ours": [], "geometric": []}
+with torch.no_grad():
+    for batch in torch.utils.data.DataLoader(dataset, batch_size=8):
+        features_a, features_b = model(torch.cat([batch["points_a"], batch["points_b"]])).chunk(2)
+        query, valid = batch["positive_a"], batch["positive_valid"]  # (B, P) each
+        predicted = {
+            "ours": feature_matches(features_a, features_b, query),
+            "geometric": geometric_matches(batch["points_a"], batch["points_b"], query),
+        }
+        truth_flat = _gather(batch["flat_b"], batch["positive_b"])  # (B, P, 3)
+        truth_template = _gather(batch["template_b"], batch["positive_b"])  # (B, P, 3)
+        kind = batch["kind"][:, None].expand_as(valid)
+        for name, guess in predicted.items():
+            error = (_gather(batch["flat_b"], guess) - truth_flat).norm(dim=-1)  # (B, P) m
+            template = _gather(batch["template_b"], guess)
+            found[name].append((error[valid], truth_template[valid], template[valid], kind[valid]))
+
+for name, parts in found.items():
+    error, truth, guess, kind = (torch.cat([p[i] for p in parts]).numpy() for i in range(4))
+    for label, title in ((DEFORM, "deform"), (OBJECT, "object")):
+        keep = kind == label
+        e, t, g = error[keep], truth[keep], guess[keep]
+        wrong = e > WRONG
+        other_layer = np.sign(g[:, 2]) * np.sign(t[:, 2]) < 0
+        layer = wrong & other_layer & (np.linalg.norm(g[:, :2] - t[:, :2], axis=1) < NEAR)
+        mirror = wrong & ~layer & (np.linalg.norm(g[:, :2] - t[:, :2] * [-1, 1], axis=1) < NEAR)
+        other = wrong & ~layer & ~mirror
+        total = e.sum()
+        cells = "  ".join(
+            f"{cls} {100 * m.mean():3.0f}% of queries, {100 * e[m].sum() / total:3.0f}% of error"
+            for cls, m in (("layer", layer), ("mirror", mirror), ("other", other))
+        )
+        print(
+            f"{name:9s} {title:6s} {keep.sum():4d} queries, mean {100 * e.mean():5.2f} cm, "
+            f"> 5 cm {100 * wrong.mean():3.0f}%:  {cells}"
+        )
