@@ -198,9 +198,35 @@ def test_ablation_ordering_names_the_worst_variant(tmp_path):
     specs["d"] = corr("w/o CO", 12.0)
     runs = [read_run(p) for p in find_runs(_make_runs(tmp_path, specs))]
     header, rows = _table(build_tables([r for r in runs if r.name != "d"])["ablation_ordering"])
-    assert header == ["Category", "ours variants (mean error, cm)", "worst", "w/o CD worst"]
-    assert rows["tops"] == ["full 3.00, w/o C2F 4.00, w/o CD 9.00", "w/o CD", "yes"]
-    assert _table(build_tables(runs)["ablation_ordering"])[1]["tops"][1:] == ["w/o CO", "no"]
+    assert header == [
+        "Category", "ours variants (mean error, cm)", "worst", "w/o CD worst", "apart"
+    ]  # fmt: skip
+    assert rows["tops"] == ["full 3.00, w/o C2F 4.00, w/o CD 9.00", "w/o CD", "yes", "–"]
+    assert _table(build_tables(runs)["ablation_ordering"])[1]["tops"][1:] == ["w/o CO", "no", "–"]
+
+
+def test_ablation_ordering_says_whether_the_worst_is_beyond_the_garments_spread(tmp_path):
+    def corr(category, ablation, error, low, high):
+        run = _corr(category, ablation, ("ours", "geometric"))
+        run["summary"] |= {
+            "ours/all/mean_error_cm": error,
+            "ours/all/vs_geometric": error / 10.0,  # geometric's error 10 cm
+            "ours/all/vs_geometric_low": low,
+            "ours/all/vs_geometric_high": high,
+        }
+        return run
+
+    specs = {  # tops: the worst's interval above the other's; dress: the two overlap
+        "a": corr("tops", "full", 3.0, 0.2, 0.4),
+        "b": corr("tops", "w/o CD", 9.0, 0.7, 1.1),
+        "c": corr("dress", "full", 6.0, 0.4, 0.8),
+        "d": corr("dress", "w/o CD", 9.0, 0.7, 1.1),
+    }
+    runs = [read_run(p) for p in find_runs(_make_runs(tmp_path, specs))]
+    _, rows = _table(build_tables(runs)["ablation_ordering"])
+    listed = "full 3.00 (x0.30 [0.20, 0.40]), w/o CD 9.00 (x0.90 [0.70, 1.10])"
+    assert rows["tops"] == [listed, "w/o CD", "yes", "yes"]
+    assert rows["dress"][1:] == ["w/o CD", "yes", "no: intervals overlap"]
 
 
 def test_tables_hold_the_logged_numbers(runs):

@@ -319,32 +319,64 @@ def _correspondence_table(results: list[_CorrResult]) -> str:
 
 def _ablation_ordering(results: list[_CorrResult]) -> str | None:
     """Per category with correspondence ablation runs: which variant of 'ours' has the largest
-    mean error over all queries, and whether the paper's ordering (w/o CD worst) holds."""
+    mean error over all queries, whether the paper's ordering (w/o CD worst) holds, and whether
+    the worst stands apart from the others beyond the spread over held-out garments (each run's
+    error x geometric's with its 95% interval, ``ours/all/vs_geometric``, when logged)."""
     rows = []
     for category in _ordered({r.category for r in results}, CATEGORIES):
-        errors = {}
+        errors, intervals = {}, {}
         for r in sorted((r for r in results if r.category == category), key=_newest_first):
             value = r.metrics.get(("ours", "all", "mean_error_cm"))
-            if value is not None:
-                errors.setdefault(r.ablation, value)  # the newest run of each variant
+            if value is not None and r.ablation not in errors:  # the newest run of each variant
+                errors[r.ablation] = value
+                interval = _ratio_interval(r.run.summary, "ours/all/vs_geometric")
+                if interval is not None:
+                    intervals[r.ablation] = interval
         if len(errors) < 2 or not set(errors) - {"full"}:
             continue
         worst = max(errors, key=errors.get)
-        listed = ", ".join(f"{a} {errors[a]:.2f}" for a in sorted(errors, key=errors.get))
+        listed = ", ".join(
+            _variant_cell(a, errors[a], intervals.get(a)) for a in sorted(errors, key=errors.get)
+        )
         holds = "yes" if worst == "w/o CD" else ("not run" if "w/o CD" not in errors else "no")
-        rows.append([category, listed, worst, holds])
+        if set(errors) <= set(intervals):
+            others = max(intervals[a][2] for a in errors if a != worst)
+            apart = "yes" if intervals[worst][1] > others else "no: intervals overlap"
+        else:
+            apart = EMPTY
+        rows.append([category, listed, worst, holds, apart])
     if not rows:
         return None
     return _section(
         "Ablation ordering (correspondence)",
-        "Mean error (cm) of each variant of 'ours' over all held-out queries, best first; the "
-        "paper's Table 4 finds w/o CD the worst.",
-        ["Category", "ours variants (mean error, cm)", "worst", "w/o CD worst"],
+        "Mean error (cm) of each variant of 'ours' over all held-out queries, best first, with "
+        "its error as a multiple of geometric's and that ratio's 95% interval over the held-out "
+        "garments; the paper's Table 4 finds w/o CD the worst. 'apart': the worst variant's "
+        "interval lies above every other's, so the ordering is more than the test garments' "
+        "spread.",
+        ["Category", "ours variants (mean error, cm)", "worst", "w/o CD worst", "apart"],
         rows,
         _Notes(),
         f"{_count(results)} `ugm-eval-corr` runs (job_type eval_corr)",
-        labels=4,
+        labels=5,
     )
+
+
+def _variant_cell(ablation: str, error: float, interval) -> str:
+    """``"w/o CD 9.00"``, with ``" (x0.90 [0.80, 1.00])"`` when the run logged its interval."""
+    if interval is None:
+        return f"{ablation} {error:.2f}"
+    ratio, low, high = interval
+    return f"{ablation} {error:.2f} (x{ratio:.2f} [{low:.2f}, {high:.2f}])"
+
+
+def _ratio_interval(summary: dict[str, Any], key: str) -> tuple[float, float, float] | None:
+    """(ratio, low, high) logged under ``key``, ``key_low`` and ``key_high``, or None when the
+    run has none of them (runs before 2026-12-23) or they are not finite numbers."""
+    values = [summary.get(k) for k in (key, key + "_low", key + "_high")]
+    if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+        return None
+    return values[0], values[1], values[2]
 
 
 def _adaptation_table(results: list[_AdaptResult]) -> str:
