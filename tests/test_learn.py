@@ -350,3 +350,22 @@ def test_deform_errors_are_split_by_whether_a_cloud_is_flat():
     del batch["from_flat"]
     metrics = summarize(*(t.numpy() for t in match_errors(predicted, batch)))
     assert metrics["deform_from_flat/queries"] == 2 and "deform_moved/queries" not in metrics
+
+
+def test_a_bad_trainer_setting_fails_before_the_self_play(tmp_path):
+    from lightning.pytorch.profilers import SimpleProfiler
+
+    from ugm import conf
+    from ugm.train import make_profiler, run
+
+    assert make_profiler(None, tmp_path) is None
+    profiler = make_profiler("simple", tmp_path)
+    assert isinstance(profiler, SimpleProfiler) and profiler.dirpath == tmp_path
+    overrides = ["experiment=smoke", f"paths.root_dir={tmp_path}", "trainer.profiler=bogus"]
+    with pytest.raises(ValueError, match=r"trainer\.profiler .*'bogus'"):
+        run(conf.compose("train", overrides), tmp_path / "run")
+    assert not (tmp_path / "data").exists()  # nothing was simulated
+    overrides[-1] = "phase.cd.negatives=every"
+    with pytest.raises(ValueError, match="negatives must be one of"):
+        run(conf.compose("train", overrides), tmp_path / "run")
+    assert not (tmp_path / "data").exists()

@@ -42,7 +42,7 @@ def run_key(cfg: DictConfig) -> str:
     shaping["trainer"] = {
         k: v
         for k, v in shaping["trainer"].items()
-        if k not in ("accelerator", "devices", "strategy")
+        if k not in ("accelerator", "devices", "strategy", "profiler")
     }
     shaping["data"] = {k: v for k, v in shaping["data"].items() if k != "num_workers"}
     shaping["seed"] = cfg.seed
@@ -82,6 +82,22 @@ def build_phases(cfg: DictConfig) -> list:
     if not phases:
         raise ValueError("conf/phase selects no training phase: nothing to train")
     return phases
+
+
+PROFILERS = ("simple", "advanced", "pytorch")
+
+
+def make_profiler(name: str | None, run_dir: Path):
+    """Lightning's profiler ``name`` (``trainer.profiler``: simple, advanced or pytorch; None:
+    off), writing where a training step's time goes to ``run_dir/fit-profile.txt``."""
+    if name is None:
+        return None
+    if name not in PROFILERS:
+        raise ValueError(f"trainer.profiler must be null or one of {PROFILERS}, got {name!r}")
+    from lightning.pytorch import profilers
+
+    kind = {"simple": profilers.SimpleProfiler, "advanced": profilers.AdvancedProfiler}
+    return kind.get(name, profilers.PyTorchProfiler)(dirpath=run_dir, filename="profile")
 
 
 def make_loggers(cfg, run_dir: Path, *, ablation: str) -> list:
@@ -124,11 +140,15 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     elif not torch.cuda.is_available():
         log.warning("no GPU and no CPU profile: add experiment=cpu for a run that fits 2 cores")
     L.seed_everything(cfg.seed, workers=True)
+    t = cfg.trainer
+    # the settings checked before the self-play, so that a bad one fails at once
+    pairs = PairConfig.from_dict(OmegaConf.to_container(cfg.data.pairs, resolve=True))
+    phases = build_phases(cfg)
+    phase_names = [p.name for p in phases]
+    profiler = make_profiler(t.get("profiler"), run_dir)
     garment_set, data = prepare_data(cfg)
     draw_grid(garment_set.load("train")[:9], run_dir / "garments.png")
 
-    t = cfg.trainer
-    pairs = PairConfig.from_dict(OmegaConf.to_container(cfg.data.pairs, resolve=True))
     datamodule = SelfPlayDataModule(
         data,
         pairs,
@@ -138,8 +158,6 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         num_workers=cfg.data.num_workers,
         seed=cfg.seed,
     )
-    phases = build_phases(cfg)
-    phase_names = [p.name for p in phases]
     learner = CorrespondenceLearner(
         model=OmegaConf.to_container(cfg.model, resolve=True),
         lr=t.lr,
@@ -180,6 +198,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         default_root_dir=run_dir,
         num_sanity_val_steps=0,
         enable_progress_bar=True,
+        profiler=profiler,
     )
     trainer.fit(learner, datamodule=datamodule, ckpt_path=resume)
     out = {"garment_set": str(garment_set.directory), "data": str(data.directory)}

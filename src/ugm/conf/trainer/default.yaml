@@ -10,6 +10,7 @@ devices: 1
 strategy: auto
 precision: bf16-mixed     # on a GPU; the CPU profiles use 32
 log_every_n_steps: 50
+profiler: null            # simple | advanced | pytorch: where a step's time goes (run dir's fit-profile.txt)
 lr: 1.0e-3                # Adam's peak learning rate
 lr_schedule: cosine       # cosine (down to lr_floor x lr at max_steps) | constant (the paper's,
                           # experiment=paper): cosine measured lower held-out error on both
