@@ -20,6 +20,7 @@
 #     bash tools/gpu_corr_job.sh full    # the same command in each call
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   KEEP_CKPT=1 ...   # brings each trained model.ckpt back under $OUT (~18 MiB each)
+#   EXTRA="trainer.profiler=simple" ...  # where a step's time goes, as <job>_profile.txt
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
 #     # --out DIR; their self-play shards are made once, on the GPU)
@@ -85,6 +86,7 @@ train() {  # name
     > $OUT/$name.log 2>&1
   local rc=$? t1=$(date +%s)
   cp $run/metrics.json $OUT/${name}_metrics.json 2>/dev/null
+  cp $run/fit-profile.txt $OUT/${name}_profile.txt 2>/dev/null  # with EXTRA=trainer.profiler=simple
   [ -e $OUT/learning_curve.png ] || cp $run/learning_curve.png $run/correspondence.png $OUT/ 2>/dev/null
   # the same measurement on training garments: how much of the error is generalisation
   local ckpt=$(ls $run/*.ckpt 2>/dev/null | head -1)
