@@ -201,6 +201,19 @@ def test_pair_dataset_and_datamodule(smoke_shards):
     batch = next(iter(module.train_dataloader()))
     assert batch["points_a"].shape == (2, 512, 3) and batch["points_a"].dtype == torch.float32
     assert (batch["kind"] == DEFORM).all() and batch["same_garment"].all()
+    # each pair names the shard its cloud b comes from (the garment the intervals resample)
+    assert batch["garment_b"].dtype == torch.int64
+    assert 0 <= int(batch["garment_b"].min()) <= int(batch["garment_b"].max()) < 3
+    # validation on held-out garments and, beside it, on fixed pairs of training garments
+    assert len(module.val_dataloader()) == 1 and module.val_splits == ["val"]
+    module = SelfPlayDataModule(
+        smoke_shards, config, batch_size=2, steps_per_epoch=2, val_pairs=2, val_train_pairs=3
+    )
+    module.setup("fit")
+    loaders = module.val_dataloader()
+    assert module.val_splits == ["val", "train"] and [len(x.dataset) for x in loaders] == [2, 3]
+    with pytest.raises(ValueError, match="val_train_pairs=-1"):
+        SelfPlayDataModule(smoke_shards, config, val_train_pairs=-1)
     # a pair says whether one of its clouds is the flat state (state 0)
     shard, rng = smoke_shards.load("val")[0], np.random.default_rng(0)
     assert shard.num_states >= 3

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from conftest import compose_train
 from ugm.data import make_garment_set
@@ -70,6 +71,10 @@ def test_smoke_run_makes_every_output(smoke_run):
     assert (run_dir / "garments.png").stat().st_size > 10_000
     assert (run_dir / "correspondence.png").stat().st_size > 10_000
     assert (run_dir / "learning_curve.png").stat().st_size > 10_000
+    # the curve holds the validation garments' errors and, beside them, the training garments'
+    (*_, last) = torch.load(out["ckpt"], map_location="cpu", weights_only=False)["learning_curve"]
+    assert last["ours/deform/mean_error_cm"] > 0 and last["train/ours/deform/mean_error_cm"] > 0
+    assert last["train/geometric/all/mean_error_cm"] != last["geometric/all/mean_error_cm"]
     files = sorted((Path(cfg.paths.data_dir) / "garments").glob("*/*.npz"))
     splits = ("train", "val", "test")
     assert len(files) == sum(cfg.data.garments[s] for s in splits) == 6

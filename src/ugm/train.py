@@ -155,6 +155,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         batch_size=cfg.data.batch_size,
         steps_per_epoch=t.steps_per_epoch,
         val_pairs=t.val_pairs,
+        val_train_pairs=t.val_train_pairs,
         num_workers=cfg.data.num_workers,
         seed=cfg.seed,
     )

@@ -8,6 +8,8 @@ import torch
 from ugm.data.pairs import PairConfig, PairDataset
 from ugm.data.selfplay import SelfPlaySet
 
+VAL_WORKERS = 4  # DataLoader workers of each validation set
+
 
 class SelfPlayDataModule(L.LightningDataModule):
     """Pairs from a self-play data set.
@@ -22,8 +24,13 @@ class SelfPlayDataModule(L.LightningDataModule):
         batch_size: pairs per batch.
         steps_per_epoch: training batches per epoch (pairs are drawn afresh each time).
         val_pairs: fixed validation pairs.
+        val_train_pairs: fixed pairs of the training garments measured beside them (0: none),
+            so that the learning curve shows the gap between garments seen and new ones.
         num_workers: DataLoader worker processes.
         seed: seeds the validation pairs and the training draws.
+
+    ``val_splits`` names the split of each validation dataloader, in order (``"val"``,
+    ``"train"``), as :class:`ugm.learn.CorrespondenceLearner` reports them.
     """
 
     def __init__(
@@ -34,18 +41,23 @@ class SelfPlayDataModule(L.LightningDataModule):
         batch_size: int = 32,
         steps_per_epoch: int = 100,
         val_pairs: int = 64,
+        val_train_pairs: int = 0,
         num_workers: int = 0,
         seed: int = 0,
     ) -> None:
         super().__init__()
-        if batch_size < 1 or steps_per_epoch < 1 or val_pairs < 0 or num_workers < 0:
+        sizes = (batch_size, steps_per_epoch, val_pairs, val_train_pairs, num_workers)
+        if batch_size < 1 or steps_per_epoch < 1 or min(sizes[2:]) < 0:
             raise ValueError(
                 f"bad data module sizes: batch_size={batch_size}, steps_per_epoch="
-                f"{steps_per_epoch}, val_pairs={val_pairs}, num_workers={num_workers}"
+                f"{steps_per_epoch}, val_pairs={val_pairs}, val_train_pairs={val_train_pairs}, "
+                f"num_workers={num_workers}"
             )
         self.data, self.pairs = data, pairs
         self.batch_size, self.steps_per_epoch = batch_size, steps_per_epoch
-        self.val_pairs, self.num_workers, self.seed = val_pairs, num_workers, seed
+        self.val_pairs, self.val_train_pairs = val_pairs, val_train_pairs
+        self.num_workers, self.seed = num_workers, seed
+        self.val_splits: list[str] = []
         self.pair_kinds: set[str] = set()
         self.shards: dict[str, list] = {}
 
@@ -65,12 +77,14 @@ class SelfPlayDataModule(L.LightningDataModule):
         return tuple(sorted(self.pair_kinds))
 
     def _loader(self, dataset: PairDataset, *, shuffle: bool) -> torch.utils.data.DataLoader:
+        # the fixed validation sets are small: a few workers each, not the training's
+        workers = self.num_workers if shuffle else min(self.num_workers, VAL_WORKERS)
         return torch.utils.data.DataLoader(
             dataset,
             batch_size=self.batch_size,
             shuffle=shuffle,
-            num_workers=self.num_workers,
-            persistent_workers=self.num_workers > 0,
+            num_workers=workers,
+            persistent_workers=workers > 0,
             drop_last=shuffle,
         )
 
@@ -85,11 +99,15 @@ class SelfPlayDataModule(L.LightningDataModule):
         return self._loader(dataset, shuffle=True)
 
     def val_dataloader(self):
-        shards = self.shards.get("val", [])
-        if not shards or self.val_pairs == 0:
-            return []
-        kinds = tuple(k for k in ("deform", "object") if k != "object" or len(shards) >= 2)
-        dataset = PairDataset(
-            shards, self.pairs, length=self.val_pairs, kinds=kinds, seed=self.seed + 1, fixed=True
-        )
-        return self._loader(dataset, shuffle=False)
+        loaders, self.val_splits = [], []
+        for split, count in (("val", self.val_pairs), ("train", self.val_train_pairs)):
+            shards = self.shards.get(split, [])
+            if not shards or count == 0:
+                continue
+            kinds = tuple(k for k in ("deform", "object") if k != "object" or len(shards) >= 2)
+            dataset = PairDataset(
+                shards, self.pairs, length=count, kinds=kinds, seed=self.seed + 1, fixed=True
+            )
+            loaders.append(self._loader(dataset, shuffle=False))
+            self.val_splits.append(split)
+        return loaders

@@ -195,7 +195,8 @@ def _save_figure(fig, path: str | os.PathLike) -> Path:
 
 def learning_curve_picture(curve: list[dict], path: str | os.PathLike) -> Path | None:
     """Held-out (validation) mean error against training step, the network beside the
-    baselines, one panel per pair kind; None (nothing drawn) without validation points."""
+    baselines, and the network on its training garments where measured (``train/ours/...``
+    points), one panel per pair kind; None (nothing drawn) without validation points."""
     if not curve:
         return None
     import matplotlib
@@ -211,6 +212,10 @@ def learning_curve_picture(curve: list[dict], path: str | os.PathLike) -> Path |
         for method, style in (("ours", "-o"), ("geometric", "--s"), ("nearest", ":^")):
             key = f"{method}/{kind}/mean_error_cm"
             ax.plot(steps, [point.get(key, np.nan) for point in curve], style, label=method)
+        key = f"train/ours/{kind}/mean_error_cm"  # the gap between garments seen and new ones
+        if any(key in point for point in curve):
+            values = [point.get(key, np.nan) for point in curve]
+            ax.plot(steps, values, "-.o", color="C0", alpha=0.5, label="ours, training garments")
         ax.set_title(f"{kind} pairs (validation)")
         ax.set_xlabel("training step")
         ax.set_ylabel("mean error (cm)")

@@ -49,7 +49,8 @@ class CorrespondenceLearner(L.LightningModule):
     Everything is kept in the checkpoint's hyper-parameters (plain data), so a checkpoint is
     self-describing for ``ugm-eval-corr`` and ``Descriptor.load``. Each validation appends the
     held-out errors of the network and of the baselines to ``learning_curve`` (a list of plain
-    dicts, kept in the checkpoint so a resumed run draws its whole curve).
+    dicts, kept in the checkpoint so a resumed run draws its whole curve), and, where the data
+    module measures training garments too (``val_train_pairs``), theirs under ``train/...``.
     """
 
     def __init__(
@@ -113,10 +114,12 @@ class CorrespondenceLearner(L.LightningModule):
         self.log("train/lr", self.trainer.optimizers[0].param_groups[0]["lr"])
         return total
 
-    def validation_step(self, batch: dict, batch_idx: int) -> None:
+    def validation_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> None:
+        datamodule = getattr(self.trainer, "datamodule", None)
+        splits = getattr(datamodule, "val_splits", None) or ["val"]
         errors_by_method, _ = batch_errors(batch, {"ours": self._features(batch)})
         for name, (errors, kinds) in errors_by_method.items():
-            self._val.setdefault(name, []).append(
+            self._val.setdefault((splits[dataloader_idx], name), []).append(
                 (errors.float().cpu().numpy(), kinds.cpu().numpy())
             )
 
@@ -128,14 +131,18 @@ class CorrespondenceLearner(L.LightningModule):
         # depends on which states a rank's few pairs drew (a rank without moved -> moved
         # pairs left the other waiting in its reduction)
         groups = ("deform", "object", "object_dense", "all")
-        for name, parts in self._val.items():  # "ours" and the baselines
+        for (split, name), parts in self._val.items():  # "ours" and the baselines
             errors = np.concatenate([e for e, _ in parts])
             kinds = np.concatenate([k for _, k in parts])
-            for key, value in summarize(errors, kinds, f"val/{name}/", groups).items():
+            # validation garments: "val/<method>/..."; training garments: "val_train/..."
+            # (the curve's points: "<method>/..." and "train/<method>/...")
+            logged, kept = ("val/", "") if split == "val" else ("val_train/", "train/")
+            for key, value in summarize(errors, kinds, f"{name}/", groups).items():
                 if not key.endswith("/queries"):
-                    bar = key == "val/ours/all/mean_error_cm"
-                    self.log(key, value, prog_bar=bar, sync_dist=True)
-                    point[key.removeprefix("val/")] = value
+                    bar = logged + key == "val/ours/all/mean_error_cm"
+                    self.log(logged + key, value, prog_bar=bar, sync_dist=True,
+                             add_dataloader_idx=False)  # fmt: skip
+                    point[kept + key] = value
         self._val.clear()
         if not self.trainer.sanity_checking:
             self.learning_curve.append(point)

@@ -2,6 +2,7 @@
 max_steps: 40000          # the paper's coarse stage; C2F takes the last part (conf/phase)
 steps_per_epoch: 1000     # batches per epoch (pairs are drawn afresh); validation after each
 val_pairs: 64             # fixed validation pairs
+val_train_pairs: ${trainer.val_pairs}  # as many fixed pairs of training garments beside them (the curve's gap; 0: off)
 eval_pairs: 200           # held-out test pairs for the final correspondence evaluation
 eval_train_pairs: ${trainer.eval_pairs}  # the same on training garments (train_metrics.json; 0: off)
 checkpoint_every_steps: 500
