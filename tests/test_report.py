@@ -39,6 +39,7 @@ def _corr(category, ablation, methods):
     for i, method in enumerate(methods):
         for j, kind in enumerate(("deform", "object")):
             summary[f"{method}/{kind}/mean_error_cm"] = 2.25 + i + 0.5 * j
+            summary[f"{method}/{kind}/median_error_cm"] = 1.75 + i + 0.5 * j  # cm, not a share
             summary[f"{method}/{kind}/acc_2cm"] = 0.5625 - 0.125 * i
             summary[f"{method}/{kind}/acc_5cm"] = 0.875 - 0.125 * i
     config = {"category": category, "ablation": ablation, "ckpt": "c.ckpt", "phases": ["coarse"]}
@@ -257,13 +258,23 @@ def test_tables_hold_the_logged_numbers(runs):
     }
 
     header, rows = _table(tables["correspondence"], label_columns=2)
-    assert header[2:5] == ["deform error (cm)", "deform acc@2cm", "deform acc@5cm"]
-    assert header[5:] == ["object error (cm)", "object acc@2cm", "object acc@5cm"]
+    kind_columns = ["error (cm)", "median (cm)", "acc@2cm", "acc@5cm"]
+    assert header[2:] == [f"{kind} {c}" for kind in ("deform", "object") for c in kind_columns]
     assert list(rows) == ["tops ours", "tops ours w/o C2F", "tops untrained [1]", "tops geometric"]
-    assert rows["tops ours"] == ["2.25", "56%", "88%", "2.75", "56%", "88%"]
-    assert rows["tops ours w/o C2F"] == ["2.25", "56%", "88%", "2.75", "56%", "88%"]
-    assert rows["tops untrained [1]"] == ["3.25", "44%", "75%", "3.75", "44%", "75%"]
-    assert rows["tops geometric"] == ["4.25", "31%", "62%", "4.75", "31%", "62%"]
+    # the median is an error in cm like the mean (runs with it were once refused as shares)
+    assert rows["tops ours"] == ["2.25", "1.75", "56%", "88%", "2.75", "2.25", "56%", "88%"]
+    assert rows["tops ours w/o C2F"] == rows["tops ours"]
+    assert rows["tops untrained [1]"] == [
+        "3.25",
+        "2.75",
+        "44%",
+        "75%",
+        "3.75",
+        "3.25",
+        "44%",
+        "75%",
+    ]
+    assert rows["tops geometric"] == ["4.25", "3.75", "31%", "62%", "4.75", "4.25", "31%", "62%"]
     assert f"the newest, {runs['corr_wo_c2f'].run_id}" in tables["correspondence"]
     assert "Source: 2 `ugm-eval-corr` runs" in tables["correspondence"]
 

@@ -216,8 +216,9 @@ def _adapt_result(run: Run) -> _AdaptResult:
 
 
 def _metric(summary: dict[str, Any], key: str, metric: str) -> float:
-    """A correspondence metric: an error in cm (>= 0) or a share of queries (0-1)."""
-    if metric != "mean_error_cm":
+    """A correspondence metric: an error in cm (>= 0: a mean or a median) or a share of
+    queries (0-1)."""
+    if not metric.endswith("_error_cm"):
         return _fraction(summary, key)
     value = _number(summary, key)
     if value < 0:
@@ -463,7 +464,7 @@ def _success_cell(found: list[_TaskResult] | None, where: str, notes: _Notes) ->
 def _corr_value(metric: str, value: float | None) -> str:
     if value is None:
         return EMPTY
-    return f"{value:.2f}" if metric == "mean_error_cm" else f"{_percent(value)}%"
+    return f"{value:.2f}" if metric.endswith("_error_cm") else f"{_percent(value)}%"
 
 
 def _section(title, caption, header, body, notes: _Notes, source: str, *, labels=1) -> str:
