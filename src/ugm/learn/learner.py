@@ -127,25 +127,36 @@ class CorrespondenceLearner(L.LightningModule):
         if not self._val:
             return
         point = {"step": int(self.global_step)}
-        # every rank logs the same keys (sync_dist): not the deform parts, whose presence
-        # depends on which states a rank's few pairs drew (a rank without moved -> moved
-        # pairs left the other waiting in its reduction)
+        # not the deform parts: a split whose garments have one move each has none
         groups = ("deform", "object", "object_dense", "all")
-        for (split, name), parts in self._val.items():  # "ours" and the baselines
-            errors = np.concatenate([e for e, _ in parts])
-            kinds = np.concatenate([k for _, k in parts])
+        for (split, name), parts in sorted(self._val.items()):  # "ours" and the baselines
+            errors, kinds = self._gathered(parts)
             # validation garments: "val/<method>/..."; training garments: "val_train/..."
             # (the curve's points: "<method>/..." and "train/<method>/...")
             logged, kept = ("val/", "") if split == "val" else ("val_train/", "train/")
             for key, value in summarize(errors, kinds, f"{name}/", groups).items():
                 if not key.endswith("/queries"):
                     bar = logged + key == "val/ours/all/mean_error_cm"
-                    self.log(logged + key, value, prog_bar=bar, sync_dist=True,
-                             add_dataloader_idx=False)  # fmt: skip
+                    # every rank holds every rank's errors: the same value, nothing to reduce
+                    self.log(logged + key, value, prog_bar=bar, add_dataloader_idx=False,
+                             rank_zero_only=True)  # fmt: skip
                     point[kept + key] = value
         self._val.clear()
         if not self.trainer.sanity_checking:
             self.learning_curve.append(point)
+
+    def _gathered(self, parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, ...]:
+        """This rank's validation errors (Q,) and kinds (Q,), joined with every other rank's
+        under DDP, so that each rank summarises all the pairs (a rank's share of a small set
+        may lack a pair kind, and per-rank keys would then differ)."""
+        errors = np.concatenate([e for e, _ in parts])
+        kinds = np.concatenate([k for _, k in parts])
+        if self.trainer.world_size > 1 and torch.distributed.is_initialized():
+            everyone = [None] * self.trainer.world_size
+            torch.distributed.all_gather_object(everyone, (errors, kinds))
+            errors = np.concatenate([e for e, _ in everyone])
+            kinds = np.concatenate([k for _, k in everyone])
+        return errors, kinds
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["learning_curve"] = list(self.learning_curve)
