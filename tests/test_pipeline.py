@@ -32,6 +32,11 @@ def test_config_composes_for_every_category(category):
         assert phases["cd"].negatives == phases["co"].negatives == ("all" if dense else "sampled")
         # the paper's profile keeps its constant rate; the others decay it
         assert cfg.trainer.lr_schedule == ("constant" if experiment == "paper" else "cosine")
+        for ablation in ("cd", "co", "c2f"):  # an ablation leaves its phase out in every profile
+            cfg = compose_train(
+                f"category={category}", f"experiment={experiment}", f"ablation=wo_{ablation}"
+            )
+            assert {p.name for p in build_phases(cfg)} == {"cd", "co", "c2f"} - {ablation}
 
 
 def test_unknown_category_is_a_clear_error():

@@ -12,11 +12,13 @@ defaults:
   - sim: default
   - model: pointnet2
   - phase: default
-  - ablation: full    # or wo_cd, wo_co, wo_c2f (one phase left out)
   - trainer: default
   - logger: offline
   - task: none
   - experiment: null
+  # after the experiment, whose phase settings (e.g. gpu_quick's negatives) would bring a
+  # left-out phase back
+  - ablation: full    # or wo_cd, wo_co, wo_c2f (one phase left out)
 
 seed: 0
 resume: auto        # auto: the last checkpoint of an unfinished run with this config; or a path; or null
