@@ -96,8 +96,12 @@ def make_profiler(name: str | None, run_dir: Path):
         raise ValueError(f"trainer.profiler must be null or one of {PROFILERS}, got {name!r}")
     from lightning.pytorch import profilers
 
-    kind = {"simple": profilers.SimpleProfiler, "advanced": profilers.AdvancedProfiler}
-    return kind.get(name, profilers.PyTorchProfiler)(dirpath=run_dir, filename="profile")
+    kind = {
+        "simple": profilers.SimpleProfiler,
+        "advanced": profilers.AdvancedProfiler,
+        "pytorch": profilers.PyTorchProfiler,
+    }[name]
+    return kind(dirpath=run_dir, filename="profile")
 
 
 def make_loggers(cfg, run_dir: Path, *, ablation: str) -> list:
@@ -145,7 +149,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     pairs = PairConfig.from_dict(OmegaConf.to_container(cfg.data.pairs, resolve=True))
     phases = build_phases(cfg)
     phase_names = [p.name for p in phases]
-    profiler = make_profiler(t.get("profiler"), run_dir)
+    profiler = make_profiler(t.profiler, run_dir)
     garment_set, data = prepare_data(cfg)
     draw_grid(garment_set.load("train")[:9], run_dir / "garments.png")
 
