@@ -162,6 +162,41 @@ def test_scale_augment_scales_training_clouds_by_one_factor_per_garment(smoke_sh
         PairConfig(scale_augment=1.0)
 
 
+def test_stretch_augment_stretches_each_horizontal_axis_by_its_own_factor(smoke_shards):
+    shards = smoke_shards.load("train")
+    factors = {DEFORM: [], OBJECT: []}
+    for i in range(8):
+        a, b = (
+            PairDataset(shards, PairConfig(points=256, positives=4, stretch_augment=t), length=8)[i]
+            for t in (0.0, 0.3)
+        )
+        assert all(np.array_equal(a[k], b[k]) for k in a if k not in ("points_a", "points_b"))
+        f = []
+        for key in ("points_a", "points_b"):
+            offsets = [c[key] - c[key].mean(0) for c in (a, b)]  # (N, 3) each
+            per_axis = [  # least-squares factor of each axis x, y, z
+                (offsets[1][:, k] @ offsets[0][:, k]) / (offsets[0][:, k] @ offsets[0][:, k])
+                for k in range(3)
+            ]
+            np.testing.assert_allclose(offsets[1], offsets[0] * per_axis, rtol=1e-4, atol=1e-6)
+            f.append(per_axis)
+        factors[int(a["kind"])].append(f)
+    for kind in (DEFORM, OBJECT):
+        f = np.array(factors[kind])  # (pairs, 2 clouds, 3 axes)
+        assert len(f) and np.allclose(f[..., 2], 1) and np.all(np.abs(f - 1) <= 0.3 + 1e-6)
+        assert not np.allclose(f[..., 0], f[..., 1])  # x and y each by its own factor
+    f = np.array(factors[DEFORM])
+    assert np.allclose(f[:, 0], f[:, 1])  # the same garment: one stretch for both clouds
+    f = np.array(factors[OBJECT])
+    assert not np.allclose(f[:, 0], f[:, 1])  # two garments: one stretch each
+    config = PairConfig(points=256, positives=4, stretch_augment=0.3)
+    fixed = PairDataset(shards, config, length=2, fixed=True)[1]
+    fixed_plain = PairDataset(shards, PairConfig(points=256, positives=4), length=2, fixed=True)[1]
+    assert np.array_equal(fixed["points_a"], fixed_plain["points_a"])  # validation: never stretched
+    with pytest.raises(ValueError, match="stretch_augment"):
+        PairConfig(stretch_augment=-0.1)
+
+
 def _pair_keys(loader, epochs: int) -> list[list[bytes]]:
     """What identifies each pair drawn, per epoch: its clouds' point choice and positives."""
     return [

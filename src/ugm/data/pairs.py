@@ -54,6 +54,12 @@ class PairConfig:
             pair (garments of more different sizes than the set holds). The states stay the
             simulator's; only their size changes, so this widens the sizes the network sees,
             not the shapes. Validation and test pairs are never scaled.
+        stretch_augment: training clouds are stretched along each horizontal axis of the table
+            by its own factor uniform in ``[1 - this, 1 + this]`` (0: off; after
+            ``scale_augment``), drawn like it: once for both clouds of a cross-deformation pair,
+            once per cloud of a cross-object pair. Where ``scale_augment`` widens the sizes,
+            this widens the proportions (a wider body, longer sleeves) that the procedural set
+            holds. Validation and test pairs are never stretched.
     """
 
     points: int = 10000
@@ -64,6 +70,7 @@ class PairConfig:
     negative_radius: float = 0.03
     yaw_augment: float = 0.0
     scale_augment: float = 0.0
+    stretch_augment: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("points", "positives", "negatives"):
@@ -80,8 +87,10 @@ class PairConfig:
             raise ValueError(
                 f"pairs.yaw_augment must be in [0, 180] degrees, got {self.yaw_augment}"
             )
-        if not 0.0 <= self.scale_augment < 1.0:
-            raise ValueError(f"pairs.scale_augment must be in [0, 1), got {self.scale_augment}")
+        for name in ("scale_augment", "stretch_augment"):
+            value = getattr(self, name)
+            if not 0.0 <= value < 1.0:
+                raise ValueError(f"pairs.{name} must be in [0, 1), got {value}")
 
     @classmethod
     def from_dict(cls, values: dict) -> PairConfig:
@@ -134,8 +143,9 @@ def turned_about_vertical(points: np.ndarray, degrees: float) -> np.ndarray:
     return (points - centroid) @ rotation.T + centroid
 
 
-def scaled_about_centroid(points: np.ndarray, factor: float) -> np.ndarray:
-    """(N, 3) points scaled by ``factor`` about their centroid."""
+def scaled_about_centroid(points: np.ndarray, factor: float | np.ndarray) -> np.ndarray:
+    """(N, 3) points scaled about their centroid by ``factor``: one number, or (3,) one per
+    axis."""
     centroid = points.mean(axis=0)
     return ((points - centroid) * factor + centroid).astype(points.dtype)
 
@@ -300,11 +310,19 @@ class PairDataset(torch.utils.data.Dataset):
             for key in ("points_a", "points_b"):
                 angle = rng.uniform(-self.config.yaw_augment, self.config.yaw_augment)
                 pair[key] = turned_about_vertical(pair[key], angle)
-        if self.config.scale_augment > 0 and not self.fixed:
-            s = self.config.scale_augment
-            factor = rng.uniform(1 - s, 1 + s, size=2 if kind == OBJECT else 1)
-            for key, f in zip(("points_a", "points_b"), np.broadcast_to(factor, 2), strict=True):
-                pair[key] = scaled_about_centroid(pair[key], f)
+        if not self.fixed:
+            clouds = 2 if kind == OBJECT else 1  # a factor per garment: one for a deform pair
+            s, t = self.config.scale_augment, self.config.stretch_augment
+            factors = np.ones((clouds, 3))  # (clouds, 3) per axis x, y, z
+            if s > 0:
+                factors *= rng.uniform(1 - s, 1 + s, size=(clouds, 1))
+            if t > 0:
+                factors[:, :2] *= rng.uniform(1 - t, 1 + t, size=(clouds, 2))
+            if s > 0 or t > 0:
+                for key, f in zip(
+                    ("points_a", "points_b"), np.broadcast_to(factors, (2, 3)), strict=True
+                ):
+                    pair[key] = scaled_about_centroid(pair[key], f)
         return pair
 
     def _kind(self, rng: np.random.Generator) -> int:

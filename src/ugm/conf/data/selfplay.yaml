@@ -29,6 +29,7 @@ pairs:
   negative_radius: 0.03 # m, on the flat garment: no negative lies this close to its positive
   yaw_augment: 0.0      # degrees: training clouds turned about the vertical by up to +-this
   scale_augment: 0.0    # training clouds scaled about their centroid by 1 +- up to this
+  stretch_augment: 0.0  # and along each horizontal axis by its own 1 +- up to this
   object_fraction: 0.5  # cross-object pairs among all pairs (the rest cross-deformation)
   match_tolerance: 0.005  # m, on the flat garment: a point's true match lies this close
 batch_size: 32          # pairs per batch
