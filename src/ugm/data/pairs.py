@@ -59,7 +59,8 @@ class PairConfig:
             ``scale_augment``), drawn like it: once for both clouds of a cross-deformation pair,
             once per cloud of a cross-object pair. Where ``scale_augment`` widens the sizes,
             this widens the proportions (a wider body, longer sleeves) that the procedural set
-            holds. Validation and test pairs are never stretched.
+            holds. Validation and test pairs are never stretched. Measured worse on the CPU
+            profile (docs/benchmarks.md, issue 12); off by default.
     """
 
     points: int = 10000
