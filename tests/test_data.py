@@ -14,6 +14,7 @@ from ugm.data import Shard, prepare_data
 from ugm.data.datamodule import SelfPlayDataModule
 from ugm.data.pairs import (
     DEFORM,
+    DENSE_TEMPLATE_TOLERANCE,
     OBJECT,
     PairConfig,
     PairDataset,
@@ -77,6 +78,40 @@ def test_positives_are_visible_true_correspondences(smoke_shards):
     k = [skeleton_a.index(v) for v in a.vertex_ids[ia]]  # which skeleton point each one is
     assert np.array_equal(other.garment.skeleton[k], c.vertex_ids[ib])  # point k on both
     assert shard.visible[0][a.vertex_ids[ia]].all() and other.visible[1][c.vertex_ids[ib]].all()
+
+
+def test_dense_object_positives_match_template_places_in_training_only(smoke_shards):
+    shards = smoke_shards.load("train")
+    config = PairConfig(points=1024, positives=64, negatives=8, object_positives="dense")
+    rng = np.random.default_rng(1)
+    a, c = view(shards[0], 0, 1024, rng), view(shards[1], 1, 1024, rng)
+    dense = make_pair(a, c, OBJECT, config, rng, dense=True)
+    skeleton = make_pair(a, c, OBJECT, config, rng)
+    assert dense["positive_valid"].all()
+    ia, ib = dense["positive_a"], dense["positive_b"]
+    gap = np.linalg.norm(a.template[ia] - c.template[ib], axis=1)
+    assert gap.max() < DENSE_TEMPLATE_TOLERANCE  # the same template place, hence the same layer
+    assert np.array_equal(np.sign(a.template[ia, 2]), np.sign(c.template[ib, 2]))
+    # far more distinct places than the skeleton's (at most its 48 points)
+    distinct = len(np.unique(ia))
+    assert distinct > 2 * len(np.unique(skeleton["positive_a"][skeleton["positive_valid"]]))
+    # training pairs draw dense positives; validation and test pairs keep the skeleton
+    drawn = PairDataset(shards, config, length=8, kinds=("object",))
+    fixed = PairDataset(shards, config, length=8, kinds=("object",), fixed=True)
+    plain = PairDataset(shards, PairConfig(points=1024, positives=64, negatives=8),
+                        length=8, kinds=("object",), fixed=True)  # fmt: skip
+    places = {"drawn": 0, "fixed": 0}  # distinct positives over 4 pairs of each
+    for i in range(4):
+        assert np.array_equal(fixed[i]["positive_a"], plain[i]["positive_a"])
+        item = drawn[i]
+        a_template = item["template_a"][item["positive_a"]]
+        b_template = item["template_b"][item["positive_b"]]
+        assert np.linalg.norm(a_template - b_template, axis=1).max() < DENSE_TEMPLATE_TOLERANCE
+        places["drawn"] += len(np.unique(item["positive_a"]))
+        places["fixed"] += len(np.unique(fixed[i]["positive_a"][fixed[i]["positive_valid"]]))
+    assert places["drawn"] > 1.5 * places["fixed"]
+    with pytest.raises(ValueError, match="object_positives"):
+        PairConfig(object_positives="skeletons")
 
 
 def test_negatives_lie_far_from_their_positive(smoke_shards):

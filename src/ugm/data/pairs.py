@@ -8,7 +8,11 @@ on the flat garment and the point's traced vertex is visible in the other view.
 Cross-object (``OBJECT``): two garments of a category, each in some state. Positives are the
 skeleton points: skeleton vertex i of one garment matches skeleton vertex i of the other; each
 is taken to the current state by vertex identity (of the observed points traced to the vertex,
-the one nearest to it on the flat garment) and kept where it is visible in both views.
+the one nearest to it on the flat garment) and kept where it is visible in both views. With
+``object_positives="dense"`` training pairs take any point of one cloud instead whose template
+place (the category's shared frame) the other cloud shows: its match is the point nearest in
+template coordinates, within ``DENSE_TEMPLATE_TOLERANCE``; validation and test pairs keep the
+skeleton, so that their ``object`` error means the same in every run.
 
 Negatives: ``negatives`` points per positive, uniform over the points of the other cloud that
 lie farther than ``negative_radius`` from the positive on the flat garment (so a negative is
@@ -26,6 +30,10 @@ from scipy.spatial import cKDTree
 from ugm.data.shards import Shard
 
 DEFORM, OBJECT = 0, 1
+# template units (~1 cm on a top): a place counts as seen in a cloud with a point this close to
+# it in template coordinates (dense cross-object positives, and the dense metric's queries)
+DENSE_TEMPLATE_TOLERANCE = 0.03
+OBJECT_POSITIVES = ("skeleton", "dense")
 _REJECTION_ROUNDS = 6  # far_negatives' rounds of redrawing before the exact fallback
 PAIR_KINDS = {"deform": DEFORM, "object": OBJECT}
 
@@ -61,6 +69,10 @@ class PairConfig:
             this widens the proportions (a wider body, longer sleeves) that the procedural set
             holds. Validation and test pairs are never stretched. Measured worse on the CPU
             profile (docs/benchmarks.md, issue 12); off by default.
+        object_positives: what corresponds across garments in training pairs: ``"skeleton"``
+            (the paper's: the category's skeleton places) or ``"dense"`` (any point whose
+            template place the other cloud shows, :func:`dense_object_matches`). Validation
+            and test pairs always use the skeleton.
     """
 
     points: int = 10000
@@ -72,6 +84,7 @@ class PairConfig:
     yaw_augment: float = 0.0
     scale_augment: float = 0.0
     stretch_augment: float = 0.0
+    object_positives: str = "skeleton"
 
     def __post_init__(self) -> None:
         for name in ("points", "positives", "negatives"):
@@ -92,6 +105,11 @@ class PairConfig:
             value = getattr(self, name)
             if not 0.0 <= value < 1.0:
                 raise ValueError(f"pairs.{name} must be in [0, 1), got {value}")
+        if self.object_positives not in OBJECT_POSITIVES:
+            raise ValueError(
+                f"pairs.object_positives must be one of {OBJECT_POSITIVES}, "
+                f"got {self.object_positives!r}"
+            )
 
     @classmethod
     def from_dict(cls, values: dict) -> PairConfig:
@@ -187,6 +205,18 @@ def object_matches(a: View, b: View) -> tuple[np.ndarray, np.ndarray]:
     return sa[both], sb[both]
 
 
+def dense_object_matches(a: View, b: View) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (ia, ib) of the points of ``a`` whose template place ``b`` shows: for each point
+    of a, the point of b nearest in template coordinates, kept where it lies within
+    ``DENSE_TEMPLATE_TOLERANCE`` (the template's third coordinate is the layer, +-1, so a match
+    never crosses to the other layer)."""
+    distance, ib = cKDTree(b.template).query(
+        a.template, distance_upper_bound=DENSE_TEMPLATE_TOLERANCE
+    )
+    ia = np.flatnonzero(np.isfinite(distance))
+    return ia, ib[ia]
+
+
 def far_negatives(
     flat_b: np.ndarray, positive_b: np.ndarray, count: int, radius: float, rng: np.random.Generator
 ) -> np.ndarray:
@@ -215,12 +245,23 @@ def far_negatives(
     return out
 
 
-def make_pair(a: View, b: View, kind: int, config: PairConfig, rng: np.random.Generator) -> dict:
-    """One training pair as arrays: the two clouds, their flat points and template coordinates,
+def make_pair(
+    a: View,
+    b: View,
+    kind: int,
+    config: PairConfig,
+    rng: np.random.Generator,
+    *,
+    dense: bool = False,
+) -> dict:
+    """One pair as arrays: the two clouds, their flat points and template coordinates,
     ``positives`` index pairs (``positive_valid`` False where the pair has none at all),
-    ``negatives`` per positive."""
+    ``negatives`` per positive. ``dense``: a cross-object pair's positives are
+    :func:`dense_object_matches`, not the skeleton's."""
     if kind == DEFORM:
         ia, ib = deformation_matches(a, b, config.match_tolerance)
+    elif dense:
+        ia, ib = dense_object_matches(a, b)
     else:
         ia, ib = object_matches(a, b)
     P, M = config.positives, config.negatives
@@ -305,7 +346,10 @@ class PairDataset(torch.utils.data.Dataset):
             a, b = self.shards[i_shard], self.shards[j_shard]
             i_a, i_b = rng.integers(a.num_states), rng.integers(b.num_states)
         n = self.config.points
-        pair = make_pair(view(a, i_a, n, rng), view(b, i_b, n, rng), kind, self.config, rng)
+        dense = self.config.object_positives == "dense" and not self.fixed
+        pair = make_pair(
+            view(a, i_a, n, rng), view(b, i_b, n, rng), kind, self.config, rng, dense=dense
+        )
         pair["garment_b"] = np.int64(j_shard)  # which of the shards cloud b is (for intervals)
         if self.config.yaw_augment > 0 and not self.fixed:
             for key in ("points_a", "points_b"):

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ugm.data.pairs import DEFORM, OBJECT
+from ugm.data.pairs import DEFORM, DENSE_TEMPLATE_TOLERANCE, OBJECT
 from ugm.models import normalize_cloud
 
 # Query labels beyond the pair kinds (FUNCTIONAL is 2): dense queries from cross-object pairs,
@@ -35,7 +35,6 @@ GROUPS = {
     "object_dense": (OBJECT_DENSE,),
     "all": (DEFORM, DEFORM_MOVED, OBJECT),
 }
-DENSE_TEMPLATE_TOLERANCE = 0.03  # template units (~1 cm): a dense query's place is seen in b
 
 
 def _gather(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:

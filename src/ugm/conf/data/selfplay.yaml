@@ -31,6 +31,8 @@ pairs:
   scale_augment: 0.0    # training clouds scaled about their centroid by 1 +- up to this
   stretch_augment: 0.0  # and along each horizontal axis by its own 1 +- up to this
   object_fraction: 0.5  # cross-object pairs among all pairs (the rest cross-deformation)
+  object_positives: skeleton  # cross-object positives in training: skeleton (the paper's) or
+                              # dense (every point whose template place the other cloud shows)
   match_tolerance: 0.005  # m, on the flat garment: a point's true match lies this close
 batch_size: 32          # pairs per batch
 num_workers: 2          # DataLoader worker processes
