@@ -72,7 +72,8 @@ class PairConfig:
         object_positives: what corresponds across garments in training pairs: ``"skeleton"``
             (the paper's: the category's skeleton places) or ``"dense"`` (any point whose
             template place the other cloud shows, :func:`dense_object_matches`). Validation
-            and test pairs always use the skeleton.
+            and test pairs always use the skeleton. Measured (docs/benchmarks.md, issue 12):
+            lower dense cross-garment error, level on held-out deformation pairs.
     """
 
     points: int = 10000
