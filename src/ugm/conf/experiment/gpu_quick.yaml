@@ -20,6 +20,8 @@ data:
   garments: {train: 170, val: 8, test: 8}
   selfplay: {states: 3, points: 10000, worlds: 186, workers: 1}
   num_workers: 12
+  # no scale_augment (the CPU profile's +-50%): on a GPU it was worse on every held-out kind
+  # (H100, 2026-12-23, docs/benchmarks.md, issue 12)
   pairs: {positives: 128}
 # All negatives (a softmax over every far point of the other cloud) and 128 positives a pair:
 # level with the paper's 150 sampled negatives on deformation pairs and 1-2 cm lower across
