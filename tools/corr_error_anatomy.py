@@ -29,13 +29,10 @@ ckpt, data = sys.argv[1], Path(sys.argv[2])
 split = sys.argv[3] if len(sys.argv) > 3 else "test"
 n_pairs = int(sys.argv[4]) if len(sys.argv) > 4 else 96
 descriptor = Descriptor.load(ckpt)
-settings = dict(descriptor.hparams.get("pairs") or {}) | {
-    "scale_augment": 0.0,
-    "stretch_augment": 0.0,
-    "yaw_augment": 0.0,
-}
+pairs = PairConfig.from_dict(descriptor.hparams.get("pairs") or {})  # as ugm-eval-corr reads it
 shards = [Shard.load(p) for p in sorted((data / split).glob("*.npz"))]
-dataset = PairDataset(shards, PairConfig.from_dict(settings), length=n_pairs, seed=0, fixed=True)
+# fixed pairs (as every measurement's): never augmented, skeleton positives across garments
+dataset = PairDataset(shards, pairs, length=n_pairs, seed=0, fixed=True)
 model = descriptor.model.eval()
 found = {"ours": [], "geometric": []}
 with torch.no_grad():

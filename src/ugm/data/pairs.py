@@ -356,19 +356,18 @@ class PairDataset(torch.utils.data.Dataset):
             for key in ("points_a", "points_b"):
                 angle = rng.uniform(-self.config.yaw_augment, self.config.yaw_augment)
                 pair[key] = turned_about_vertical(pair[key], angle)
-        if not self.fixed:
+        s, t = self.config.scale_augment, self.config.stretch_augment
+        if (s > 0 or t > 0) and not self.fixed:
             clouds = 2 if kind == OBJECT else 1  # a factor per garment: one for a deform pair
-            s, t = self.config.scale_augment, self.config.stretch_augment
             factors = np.ones((clouds, 3))  # (clouds, 3) per axis x, y, z
             if s > 0:
                 factors *= rng.uniform(1 - s, 1 + s, size=(clouds, 1))
             if t > 0:
                 factors[:, :2] *= rng.uniform(1 - t, 1 + t, size=(clouds, 2))
-            if s > 0 or t > 0:
-                for key, f in zip(
-                    ("points_a", "points_b"), np.broadcast_to(factors, (2, 3)), strict=True
-                ):
-                    pair[key] = scaled_about_centroid(pair[key], f)
+            for key, f in zip(
+                ("points_a", "points_b"), np.broadcast_to(factors, (2, 3)), strict=True
+            ):
+                pair[key] = scaled_about_centroid(pair[key], f)
         return pair
 
     def _kind(self, rng: np.random.Generator) -> int:
