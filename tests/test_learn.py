@@ -369,3 +369,26 @@ def test_a_bad_trainer_setting_fails_before_the_self_play(tmp_path):
     with pytest.raises(ValueError, match="negatives must be one of"):
         run(conf.compose("train", overrides), tmp_path / "run")
     assert not (tmp_path / "data").exists()
+    overrides[-1] = "trainer.progress_every_steps=0"
+    with pytest.raises(ValueError, match=r"trainer\.progress_every_steps must be an int >= 1"):
+        run(conf.compose("train", overrides), tmp_path / "run")
+    assert not (tmp_path / "data").exists()
+
+
+def test_the_progress_bar_refreshes_every_n_steps_and_at_the_epoch_end(monkeypatch):
+    from types import SimpleNamespace
+
+    from lightning.pytorch.callbacks import RichProgressBar
+
+    from ugm.train import make_progress_bar
+
+    refreshed = []
+    monkeypatch.setattr(
+        RichProgressBar, "on_train_batch_end", lambda self, t, m, o, b, i: refreshed.append(i)
+    )
+    bar = make_progress_bar(3)
+    trainer = SimpleNamespace(num_training_batches=8)
+    for batch_idx in range(8):
+        bar.on_train_batch_end(trainer, None, None, None, batch_idx)
+    assert refreshed == [2, 5, 7]  # steps 3 and 6, and the epoch's last
+    assert isinstance(make_progress_bar(1), RichProgressBar)

@@ -191,6 +191,29 @@ def test_pointnet2_default_shape_and_autocast():
     assert all(torch.isfinite(p.grad).all() for p in model.parameters())
 
 
+def test_width_multiplies_every_mlp_and_checkpoints_keep_it(tmp_path):
+    """model.width=2 doubles each set-abstraction and propagation layer (the head stays), and a
+    checkpoint of it loads as the wide network."""
+    from ugm.learn import Descriptor
+
+    narrow, wide = PointNet2(**SMALL), PointNet2(**SMALL, width=2)
+    for a, b in zip(narrow.set_abstractions, wide.set_abstractions, strict=True):
+        assert b.mlp[-3].out_features == 2 * a.mlp[-3].out_features
+    for a, b in zip(narrow.feature_propagations, wide.feature_propagations, strict=True):
+        assert b.mlp[-3].out_features == 2 * a.mlp[-3].out_features
+    assert wide.head[-1].out_features == narrow.head[-1].out_features
+    assert sum(p.numel() for p in wide.parameters()) > 2 * sum(
+        p.numel() for p in narrow.parameters()
+    )
+    hparams = {"model": {**SMALL, "width": 2, "frame": "metric"}, "category": "tops"}
+    state = {f"model.{k}": v for k, v in wide.state_dict().items()}
+    torch.save({"hyper_parameters": hparams, "state_dict": state}, tmp_path / "wide.ckpt")
+    assert Descriptor.load(tmp_path / "wide.ckpt").model.width == 2
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="width must be an int >= 1"):
+            PointNet2(**SMALL, width=bad)
+
+
 def test_unit_frame_is_invariant_to_translation_and_scale():
     torch.manual_seed(1)
     model = PointNet2(**SMALL_UNIT).eval()

@@ -13,6 +13,9 @@
 #   EXTRA="data.garments.train=500 data.selfplay.states=5 data.selfplay.worlds=516" \
 #     bash tools/gpu_corr_job.sh generate    # one call, then at once
 #   STEPS=1600 EXTRA="<the same>" bash tools/gpu_corr_job.sh full     # the next: trains on it
+#   the large data set is underfit at 1,600 steps (docs/benchmarks.md, twenty-ninth session):
+#   LIMIT=560 STEPS=6000 TRAIN_EVAL=0 EXTRA="<its data> trainer.checkpoint_every_steps=200" \
+#     bash tools/gpu_corr_job.sh full     # in each of several calls; then the same with "wide"
 #   LIMIT=S: a job stops after S seconds (0: never), so that the call returns; the next call
 #     with the same arguments on the warm machine resumes it (generation from its shards,
 #     training from its last checkpoint, every trainer.checkpoint_every_steps), e.g. 6,000 steps
@@ -49,6 +52,8 @@ overrides() {  # job name -> its overrides
     scale_stretch) echo "data.pairs.scale_augment=0.5 data.pairs.stretch_augment=0.25" ;;
     stretch) echo "data.pairs.stretch_augment=0.25" ;;
     template_co) echo "data.pairs.object_positives=dense" ;;  # CO on every template place
+    wide) echo "model.width=2" ;;  # every MLP twice as wide (4.4 M parameters against 1.5 M)
+    bar10) echo "trainer.progress_every_steps=10" ;;  # the bar's per-step GPU sync, 1 in 10
     template_co_scale) echo "data.pairs.object_positives=dense data.pairs.scale_augment=0.5" ;;
     dense_yaw30) echo "$DENSE data.pairs.yaw_augment=30" ;;
     dense_deform) echo "$DENSE data.pairs.object_fraction=0.25" ;;

@@ -104,6 +104,24 @@ def make_profiler(name: str | None, run_dir: Path):
     return kind(dirpath=run_dir, filename="profile")
 
 
+def make_progress_bar(every: int):
+    """Lightning's Rich progress bar, refreshed every ``every`` training steps
+    (``trainer.progress_every_steps``) and at each epoch's end. Each refresh reads the logged
+    metrics, which on a GPU waits for the step to finish (a device sync): with ``every`` > 1
+    the CPU may queue the next steps meanwhile."""
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ValueError(f"trainer.progress_every_steps must be an int >= 1, got {every!r}")
+    from lightning.pytorch.callbacks import RichProgressBar
+
+    class EveryStepsBar(RichProgressBar):
+        def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+            last = batch_idx + 1 == trainer.num_training_batches
+            if (batch_idx + 1) % every == 0 or last:
+                super().on_train_batch_end(trainer, pl_module, outputs, batch, batch_idx)
+
+    return EveryStepsBar()
+
+
 def make_loggers(cfg, run_dir: Path, *, ablation: str) -> list:
     """The run's Lightning loggers: CSV (``logger.csv``) and wandb in ``logger.wandb.mode``
     (offline by default; none when ``disabled``), both under ``run_dir``."""
@@ -150,6 +168,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     phases = build_phases(cfg)
     phase_names = [p.name for p in phases]
     profiler = make_profiler(t.profiler, run_dir)
+    progress_bar = make_progress_bar(t.progress_every_steps)
     garment_set, data = prepare_data(cfg)
     draw_grid(garment_set.load("train")[:9], run_dir / "garments.png")
 
@@ -198,7 +217,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
         strategy=t.strategy,
         precision=t.precision,
         log_every_n_steps=t.log_every_n_steps,
-        callbacks=[*phases, checkpoints],
+        callbacks=[*phases, checkpoints, progress_bar],
         logger=loggers,
         default_root_dir=run_dir,
         num_sanity_val_steps=0,

@@ -104,6 +104,7 @@ def _model_kwargs(model: PointNet2) -> dict:
         "radii": model.radii,
         "neighbours": model.neighbours,
         "feature_dim": model.feature_dim,
+        "width": model.width,
         "frame": model.frame,
     }
 

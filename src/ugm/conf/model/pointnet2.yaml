@@ -9,3 +9,4 @@ centres: [1024, 256, 64, 16]  # farthest-point centres per set-abstraction level
 radii: [0.05, 0.1, 0.2, 0.4]
 neighbours: 32  # points per ball (one value for every level, or four)
 feature_dim: 512  # length of each unit-length point feature
+width: 1  # every MLP's width x this int: capacity (1: 1.5 M parameters, 2: 4.4 M; the head stays 512)

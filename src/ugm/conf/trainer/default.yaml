@@ -11,6 +11,7 @@ devices: 1
 strategy: auto
 precision: bf16-mixed     # on a GPU; the CPU profiles use 32
 log_every_n_steps: 50
+progress_every_steps: 1   # the progress bar's refresh (each reads the logged loss: a GPU sync)
 profiler: null            # simple | advanced | pytorch: where a step's time goes (run dir's fit-profile.txt)
 lr: 1.0e-3                # Adam's peak learning rate
 lr_schedule: cosine       # cosine (down to lr_floor x lr at max_steps) | constant (the paper's,

@@ -151,6 +151,9 @@ class PointNet2(nn.Module):
             at ~10,000 points.
         neighbours: points per ball (an int for every level, or four ints).
         feature_dim: length of each output feature.
+        width: every set-abstraction and feature-propagation MLP's width times this int (1:
+            the reference's 1.5 M parameters; 2: 4.4 M), the capacity knob
+            for data sets the reference layout underfits. The head stays 512 wide.
         frame: ``"metric"`` (centred, metres, coordinates as point features) or ``"unit"``
             (centred and scaled into the unit ball, offsets only; checkpoints before 2026-12-16).
 
@@ -166,6 +169,7 @@ class PointNet2(nn.Module):
         radii: Sequence[float] = DEFAULT_RADII,
         neighbours: int | Sequence[int] = 32,
         feature_dim: int = 512,
+        width: int = 1,
         frame: str = "metric",
     ):
         super().__init__()
@@ -192,27 +196,33 @@ class PointNet2(nn.Module):
             )
         if feature_dim < 1:
             raise ValueError(f"feature_dim must be >= 1, got {feature_dim}")
+        if isinstance(width, bool) or not isinstance(width, int) or width < 1:
+            raise ValueError(
+                f"width must be an int >= 1 (a multiple of the MLP widths), got {width!r}"
+            )
         self.centres, self.radii, self.neighbours = tuple(centres), tuple(radii), tuple(neighbours)
-        self.feature_dim, self.frame = feature_dim, frame
+        self.feature_dim, self.width, self.frame = feature_dim, width, frame
+        sa_mlps = [[c * width for c in mlp] for mlp in SA_MLPS]
+        fp_mlps = [[c * width for c in mlp] for mlp in FP_MLPS]
 
         # offsets (+ features) per level; in the metric frame the input points' feature is
         # their centred position
         first = 6 if frame == "metric" else 3
-        in_channels = [first] + [mlp[-1] + 3 for mlp in SA_MLPS[:-1]]
+        in_channels = [first] + [mlp[-1] + 3 for mlp in sa_mlps[:-1]]
         self.set_abstractions = nn.ModuleList(
             _SetAbstraction(c, r, k, (c_in, *mlp))
             for c, r, k, c_in, mlp in zip(
-                centres, radii, neighbours, in_channels, SA_MLPS, strict=True
+                centres, radii, neighbours, in_channels, sa_mlps, strict=True
             )
         )
-        skip = [mlp[-1] for mlp in SA_MLPS]  # channels at levels 1..4
-        fp_in = [skip[3] + skip[2], FP_MLPS[0][-1] + skip[1], FP_MLPS[1][-1] + skip[0]]
-        fp_in.append(FP_MLPS[2][-1] + (3 if frame == "metric" else 0))  # + input positions
+        skip = [mlp[-1] for mlp in sa_mlps]  # channels at levels 1..4
+        fp_in = [skip[3] + skip[2], fp_mlps[0][-1] + skip[1], fp_mlps[1][-1] + skip[0]]
+        fp_in.append(fp_mlps[2][-1] + (3 if frame == "metric" else 0))  # + input positions
         self.feature_propagations = nn.ModuleList(
-            _FeaturePropagation((c_in, *mlp)) for c_in, mlp in zip(fp_in, FP_MLPS, strict=True)
+            _FeaturePropagation((c_in, *mlp)) for c_in, mlp in zip(fp_in, fp_mlps, strict=True)
         )
         self.head = nn.Sequential(
-            nn.Linear(FP_MLPS[-1][-1], HEAD_WIDTH),  # the reference's Conv1d 128 -> 512
+            nn.Linear(fp_mlps[-1][-1], HEAD_WIDTH),  # the reference's Conv1d 128 -> 512
             nn.BatchNorm1d(HEAD_WIDTH),
             nn.ReLU(True),
             nn.Linear(HEAD_WIDTH, HEAD_WIDTH),
