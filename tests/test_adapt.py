@@ -161,6 +161,21 @@ def test_fa_needs_a_few_demos_and_is_no_training_phase(smoke_shards):
         build_phases(compose_train("+phase.fa={demos: 5}"))
 
 
+def test_the_constant_feature_check_runs_the_reference_network_on_a_whole_demo_cloud(caplog):
+    """ugm-adapt's check of a demo cloud's features ran the network on a 500-point subsample,
+    which the reference layout (1,024 centres) refuses: every CPU-profile checkpoint failed."""
+    from ugm.learn.adapt import _warn_if_constant
+    from ugm.models import PointNet2
+
+    torch.manual_seed(0)
+    descriptor = Descriptor(PointNet2(), category="tops")  # 1,024 centres, as ugm-train's
+    cloud = np.random.default_rng(0).uniform(-0.3, 0.3, (3000, 3)).astype(np.float32)
+    cloud[:, 2] *= 0.05  # a garment's thin slab on the table
+    with caplog.at_level("WARNING", logger="ugm"):
+        _warn_if_constant(descriptor, cloud, "fresh.ckpt")  # no error
+    assert "nearly one feature" in caplog.text  # an untrained network in eval mode is constant
+
+
 def test_ugm_adapt_end_to_end(smoke_run, adapted, tmp_path):
     """``ugm-adapt`` on the smoke checkpoint: two fold demos recorded in the simulator, a short
     fit, the task's points on the held-out garments before and after, the report's table."""

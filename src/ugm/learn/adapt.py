@@ -98,7 +98,8 @@ def adapt(
 def _warn_if_constant(descriptor, points, ckpt) -> None:
     """Warns when the network gives (nearly) one feature to every point of a demo cloud: with
     BatchNorm frozen, a few demos cannot undo that (the cure is more training)."""
-    features = descriptor.features(points[:: max(1, len(points) // 500)])  # (<= ~500, D)
+    # the whole cloud through the network (it needs its centres[0] points), then <= ~500 rows
+    features = descriptor.features(points)[:: max(1, len(points) // 500)]  # (<= ~500, D)
     similarity = float((features @ features.T).mean())
     if similarity > 0.99:
         log.warning(
