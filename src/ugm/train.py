@@ -42,7 +42,7 @@ def run_key(cfg: DictConfig) -> str:
     shaping["trainer"] = {
         k: v
         for k, v in shaping["trainer"].items()
-        if k not in ("accelerator", "devices", "strategy", "profiler")
+        if k not in ("accelerator", "devices", "strategy", "profiler", "progress_every_steps")
     }
     shaping["data"] = {k: v for k, v in shaping["data"].items() if k != "num_workers"}
     shaping["seed"] = cfg.seed
