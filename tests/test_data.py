@@ -232,6 +232,24 @@ def test_stretch_augment_stretches_each_horizontal_axis_by_its_own_factor(smoke_
         PairConfig(stretch_augment=-0.1)
 
 
+def test_train_points_cut_only_the_training_pairs_clouds(smoke_shards):
+    shards = smoke_shards.load("train")
+    config = PairConfig(points=256, train_points=128, positives=4)
+    for i in range(4):
+        pair = PairDataset(shards, config, length=4)[i]
+        assert pair["points_a"].shape == pair["points_b"].shape == (128, 3)
+        for key in ("positive_a", "positive_b"):  # every index names a point of its cloud
+            assert pair[key].max() < 128
+    fixed = PairDataset(shards, config, length=2, fixed=True)[1]
+    plain = PairDataset(shards, PairConfig(points=256, positives=4), length=2, fixed=True)[1]
+    assert fixed["points_a"].shape == (256, 3)  # validation and test pairs keep points
+    assert np.array_equal(fixed["points_a"], plain["points_a"])
+    assert PairConfig.from_dict({"points": 256, "train_points": None}).train_points is None
+    for bad in (0, 2.5, "5000"):
+        with pytest.raises(ValueError, match="pairs.train_points"):
+            PairConfig(train_points=bad)
+
+
 def _pair_keys(loader, epochs: int) -> list[list[bytes]]:
     """What identifies each pair drawn, per epoch: its clouds' point choice and positives."""
     return [

@@ -44,6 +44,11 @@ class PairConfig:
 
     Attributes:
         points: points per cloud, drawn from the stored ones without replacement.
+        train_points: points per cloud of the training pairs alone (None: ``points``);
+            validation and test pairs keep ``points``. The authors' code trained on 5,000 of
+            the 10,000 observed points; a step then costs about half (ball queries, the
+            feature propagation and the all-negatives softmax scale with the points), and the
+            network is measured on the clouds it will be given.
         positives: correspondences per pair (drawn with replacement if fewer exist).
         negatives: negatives per positive.
         object_fraction: share of cross-object pairs.
@@ -77,6 +82,7 @@ class PairConfig:
     """
 
     points: int = 10000
+    train_points: int | None = None
     positives: int = 20
     negatives: int = 150
     object_fraction: float = 0.5
@@ -92,6 +98,12 @@ class PairConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"pairs.{name} must be an int >= 1, got {value!r}")
+        if self.train_points is not None and (
+            not isinstance(self.train_points, int) or self.train_points < 1
+        ):
+            raise ValueError(
+                f"pairs.train_points must be an int >= 1 or null, got {self.train_points!r}"
+            )
         if not 0.0 <= self.object_fraction <= 1.0:
             raise ValueError(f"pairs.object_fraction must be in [0, 1], got {self.object_fraction}")
         if not self.match_tolerance > 0:
@@ -346,7 +358,7 @@ class PairDataset(torch.utils.data.Dataset):
             i_shard, j_shard = rng.choice(len(self.shards), size=2, replace=False)
             a, b = self.shards[i_shard], self.shards[j_shard]
             i_a, i_b = rng.integers(a.num_states), rng.integers(b.num_states)
-        n = self.config.points
+        n = self.config.points if self.fixed else self.config.train_points or self.config.points
         dense = self.config.object_positives == "dense" and not self.fixed
         pair = make_pair(
             view(a, i_a, n, rng), view(b, i_b, n, rng), kind, self.config, rng, dense=dense

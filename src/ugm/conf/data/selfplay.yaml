@@ -24,6 +24,7 @@ selfplay:
 # Training pairs (ugm.data.PairConfig).
 pairs:
   points: 10000         # points per cloud fed to the network (subsampled from the stored ones)
+  train_points: null    # the training pairs' clouds alone (null: points; the authors' code: 5,000)
   positives: 20         # correspondences per pair
   negatives: 150        # negatives per positive, uniform over the other cloud's far points
   negative_radius: 0.03 # m, on the flat garment: no negative lies this close to its positive
