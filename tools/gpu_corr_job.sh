@@ -55,6 +55,7 @@ overrides() {  # job name -> its overrides
     template_co_scale) echo "data.pairs.object_positives=dense data.pairs.scale_augment=0.5" ;;
     wide) echo "model.width=2" ;;  # every MLP twice as wide (4.4 M parameters against 1.5 M)
     bar10) echo "trainer.progress_every_steps=10" ;;  # the bar's per-step GPU sync, 1 in 10
+    pts5k) echo "data.pairs.train_points=5000 trainer.progress_every_steps=10" ;;  # the authors' 5,000 training points
     dense_yaw30) echo "$DENSE data.pairs.yaw_augment=30" ;;
     dense_deform) echo "$DENSE data.pairs.object_fraction=0.25" ;;
     dense_wd) echo "$DENSE trainer.weight_decay=1e-3" ;;
