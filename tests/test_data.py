@@ -246,7 +246,7 @@ def test_train_points_cut_only_the_training_pairs_clouds(smoke_shards):
     assert np.array_equal(fixed["points_a"], plain["points_a"])
     assert PairConfig.from_dict({"points": 256, "train_points": None}).train_points is None
     for bad in (0, 2.5, "5000"):
-        with pytest.raises(ValueError, match="pairs.train_points"):
+        with pytest.raises(ValueError, match=r"pairs\.train_points"):
             PairConfig(train_points=bad)
 
 

@@ -62,9 +62,7 @@ for angle in angles:
                 total[0] += float(error[keep].sum())
                 total[1] += int(keep.sum())
 
-    def cm(name, label):
-        total, count = sums[(name, label)]
-        return f"{100 * total / max(count, 1):.2f}"
-
-    print(f"| {angle:.0f} | {cm('ours', DEFORM)} | {cm('geometric', DEFORM)} | "
-          f"{cm('ours', OBJECT)} | {cm('geometric', OBJECT)} |")
+    cm = {key: f"{100 * total / max(count, 1):.2f}" for key, (total, count) in sums.items()}
+    columns = [cm[("ours", DEFORM)], cm[("geometric", DEFORM)]]
+    columns += [cm[("ours", OBJECT)], cm[("geometric", OBJECT)]]
+    print(f"| {angle:.0f} | " + " | ".join(columns) + " |")
