@@ -46,9 +46,10 @@ class PairConfig:
         points: points per cloud, drawn from the stored ones without replacement.
         train_points: points per cloud of the training pairs alone (None: ``points``);
             validation and test pairs keep ``points``. The authors' code trained on 5,000 of
-            the 10,000 observed points; a step then costs about half (ball queries, the
-            feature propagation and the all-negatives softmax scale with the points), and the
-            network is measured on the clouds it will be given.
+            the 10,000 observed points. Fewer points make a step cheaper (the network's
+            forward and backward 1.8x faster at 5,000 than at 10,000 on the CPU, the CPU
+            profile's epoch 1.34x at 1,024 against 2,048) while the network is still measured
+            on the clouds it will be given (docs/benchmarks.md). Off by default.
         positives: correspondences per pair (drawn with replacement if fewer exist).
         negatives: negatives per positive.
         object_fraction: share of cross-object pairs.
