@@ -6,7 +6,7 @@
 #     # returns at once; the job runs with OUT=/tmp/detached/out and its output in job.log
 #   bash tools/gpu_detached.sh wait 560 [FILE...]
 #     # in each later call: waits until the job has ended or 560 s have passed, then copies
-#     # FILE... (names under the job's OUT; default table.txt and the *.txt summaries) and
+#     # FILE... (names under the job's OUT; default table.txt) and
 #     # job.log's tail to this call's $OUT, so what the job wrote so far comes back either way
 # The machine goes back 30 s after a call ends, taking the job with it: make the calls back to
 # back. The job's environment is this call's (source tools/gpu_env.sh before "start").

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.data import default_collate
 
 from ugm.data import Shard
-from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset, turned_about_vertical
-from ugm.learn.correspondence import _gather, feature_matches, geometric_matches
+from ugm.data.pairs import PairConfig, PairDataset, turned_about_vertical
+from ugm.learn.correspondence import batch_errors, summarize
 from ugm.learn.descriptor import Descriptor
 
 ckpt, data = sys.argv[1], Path(sys.argv[2])
@@ -37,32 +38,24 @@ print(f"{ckpt}: {n_pairs} {split} pairs; mean error (cm) on the flat garment")
 print("| turn (degrees) | ours deform | geometric deform | ours object | geometric object |")
 print("| ---: | ---: | ---: | ---: | ---: |")
 for angle in angles:
-    sums = {}  # (method, kind) -> [summed error m, queries]
+    found = {"ours": [], "geometric": []}  # method -> [(errors (Q,) m, kinds (Q,))]
     for start in range(0, len(items), 8):
-        chunk = items[start : start + 8]
-        batch = {k: torch.as_tensor(np.stack([item[k] for item in chunk])) for k in chunk[0]}
+        batch = default_collate(items[start : start + 8])
         batch["points_b"] = torch.as_tensor(
-            np.stack([turned_about_vertical(item["points_b"], angle) for item in chunk])
+            np.stack([turned_about_vertical(p, angle) for p in batch["points_b"].numpy()])
         )  # (B, N, 3) turned
         with torch.no_grad():
-            clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
-            features_a, features_b = model(clouds).chunk(2)
-        query, valid = batch["positive_a"], batch["positive_valid"]  # (B, P) each
-        predicted = {
-            "ours": feature_matches(features_a, features_b, query),
-            "geometric": geometric_matches(batch["points_a"], batch["points_b"], query),
-        }
-        truth = _gather(batch["flat_b"], batch["positive_b"])  # (B, P, 3) m
-        kind = batch["kind"][:, None].expand_as(valid)
-        for name, guess in predicted.items():
-            error = (_gather(batch["flat_b"], guess) - truth).norm(dim=-1)  # (B, P) m
-            for label in (DEFORM, OBJECT):
-                keep = valid & (kind == label)
-                total = sums.setdefault((name, label), [0.0, 0])
-                total[0] += float(error[keep].sum())
-                total[1] += int(keep.sum())
-
-    cm = {key: f"{100 * total / max(count, 1):.2f}" for key, (total, count) in sums.items()}
-    columns = [cm[("ours", DEFORM)], cm[("geometric", DEFORM)]]
-    columns += [cm[("ours", OBJECT)], cm[("geometric", OBJECT)]]
+            features = model(torch.cat([batch["points_a"], batch["points_b"]])).chunk(2)
+        per_method, _ = batch_errors(batch, {"ours": features})  # the metric's own queries
+        for name in found:
+            found[name].append(per_method[name])
+    means = {}
+    for name, parts in found.items():
+        errors, kinds = (torch.cat([p[i] for p in parts]).numpy() for i in (0, 1))
+        means |= summarize(errors, kinds, prefix=f"{name}/", groups=("deform", "object"))
+    columns = [
+        f"{means[f'{m}/{k}/mean_error_cm']:.2f}"
+        for k in ("deform", "object")
+        for m in ("ours", "geometric")
+    ]
     print(f"| {angle:.0f} | " + " | ".join(columns) + " |")
