@@ -32,7 +32,8 @@ pairs = PairConfig.from_dict(descriptor.hparams.get("pairs") or {})  # as ugm-ev
 shards = [Shard.load(p) for p in sorted((data / split).glob("*.npz"))]
 dataset = PairDataset(shards, pairs, length=n_pairs, seed=0, fixed=True)
 items = [dataset[i] for i in range(len(dataset))]  # the same pairs at every angle
-model = descriptor.model.eval()
+device = "cuda" if torch.cuda.is_available() else "cpu"  # the network on the GPU if there is one
+model = descriptor.model.eval().to(device)
 
 print(f"{ckpt}: {n_pairs} {split} pairs; mean error (cm) on the flat garment")
 print("| turn (degrees) | ours deform | geometric deform | ours object | geometric object |")
@@ -45,7 +46,8 @@ for angle in angles:
             np.stack([turned_about_vertical(p, angle) for p in batch["points_b"].numpy()])
         )  # (B, N, 3) turned
         with torch.no_grad():
-            features = model(torch.cat([batch["points_a"], batch["points_b"]])).chunk(2)
+            clouds = torch.cat([batch["points_a"], batch["points_b"]]).to(device)  # (2B, N, 3)
+            features = tuple(f.cpu() for f in model(clouds).chunk(2))  # 2 x (B, N, 512)
         per_method, _ = batch_errors(batch, {"ours": features})  # the metric's own queries
         for name in found:
             found[name].append(per_method[name])
