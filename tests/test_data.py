@@ -232,6 +232,34 @@ def test_stretch_augment_stretches_each_horizontal_axis_by_its_own_factor(smoke_
         PairConfig(stretch_augment=-0.1)
 
 
+def test_mirror_augment_mirrors_both_clouds_of_half_the_training_pairs(smoke_shards):
+    shards = smoke_shards.load("train")
+    plain, mirroring = (
+        PairDataset(shards, PairConfig(points=256, positives=4, mirror_augment=m), length=16)
+        for m in (False, True)
+    )
+    mirrored = 0
+    for i in range(16):
+        a, b = plain[i], mirroring[i]  # the same draws; only the mirror differs
+        assert all(np.array_equal(a[k], b[k]) for k in a if k not in ("points_a", "points_b"))
+        flips = []
+        for key in ("points_a", "points_b"):
+            x, centre = a[key][:, 0], a[key][:, 0].mean()
+            np.testing.assert_array_equal(a[key][:, 1:], b[key][:, 1:])
+            flips.append(np.allclose(b[key][:, 0], 2 * centre - x, atol=1e-5))
+            assert flips[-1] or np.array_equal(a[key], b[key])
+        assert flips[0] == flips[1]  # both clouds of a pair, or neither
+        mirrored += flips[0]
+    assert 0 < mirrored < 16
+    config = PairConfig(points=256, positives=4, mirror_augment=True)
+    fixed = PairDataset(shards, config, length=4, fixed=True)
+    fixed_plain = PairDataset(shards, PairConfig(points=256, positives=4), length=4, fixed=True)
+    for i in range(4):  # validation and test pairs: never mirrored
+        assert np.array_equal(fixed[i]["points_a"], fixed_plain[i]["points_a"])
+    with pytest.raises(ValueError, match=r"pairs\.mirror_augment"):
+        PairConfig(mirror_augment="yes")
+
+
 def test_train_points_cut_only_the_training_pairs_clouds(smoke_shards):
     shards = smoke_shards.load("train")
     config = PairConfig(points=256, train_points=128, positives=4)

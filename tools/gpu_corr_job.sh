@@ -23,6 +23,9 @@
 #     bash tools/gpu_corr_job.sh full    # the same command in each call
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
 #   KEEP_CKPT=1 ...   # brings each trained model.ckpt back under $OUT (~18 MiB each)
+#   NEWSTATES=1 ...   # also measures each checkpoint on new moves (self-play seed 1) of the first
+#     # 64 training garments: seen garments in unseen states
+#   YAW=1 ...         # and its error with the test pairs' second cloud turned (tools/yaw_probe.py)
 #   EXTRA="trainer.profiler=simple" ...  # where a step's time goes, as <job>_profile.txt
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -108,11 +111,16 @@ train() {  # name
   if [ -n "${IMPORTED:-}" ] && [ -n "$ckpt" ]; then
     imported $name $ckpt
   fi
+  [ "${NEWSTATES:-0}" = 1 ] && [ -n "$ckpt" ] && newstates $name $ckpt
+  [ "${YAW:-0}" = 1 ] && [ -n "$ckpt" ] && python3 tools/yaw_probe.py $ckpt \
+    $(dirname $(ls -d $R/data/selfplay/*/test | head -1)) test 96 0 15 30 45 90 180 > $OUT/${name}_yaw.txt 2>&1
   { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)" \
       "$(grep -oE 'self-play: 100%[^]]*]' $OUT/$name.log | tail -1)"
     summary $OUT/${name}_metrics.json test
     summary $run/on_train/metrics.json train
-    [ -n "${IMPORTED:-}" ] && summary $run/on_imported/metrics.json imported; } > $OUT/$name.txt
+    [ -n "${IMPORTED:-}" ] && summary $run/on_imported/metrics.json imported
+    [ "${NEWSTATES:-0}" = 1 ] && summary $run/on_newstates/metrics.json newstates
+    [ "${YAW:-0}" = 1 ] && tail -n 8 $OUT/${name}_yaw.txt; } > $OUT/$name.txt
 }
 
 generate() {  # the self-play data alone (job "generate"), so that a data set too large for one
@@ -123,6 +131,20 @@ generate() {  # the self-play data alone (job "generate"), so that a data set to
     paths.root_dir=$R hydra.run.dir=$R/outputs/generate ${EXTRA:-} > $OUT/generate.log 2>&1
   echo "generate: rc=$? $(($(date +%s) - t0)) s $(grep -oE 'self-play: 100%[^]]*]' $OUT/generate.log | tail -1)" \
     > $OUT/generate.txt
+}
+
+newstates() {  # name, ckpt: the checkpoint on new moves (another self-play seed) of the first 64
+  # training garments, made once: how much of its error is new deformations, not new garments
+  local run=$R/outputs/$1 sp=$R/newstates
+  if [ ! -d $sp/done ]; then
+    python3 -m ugm.data.generate category=tops experiment=${EXPERIMENT:-gpu_quick} \
+      data.garments.train=64 data.garments.val=0 data.garments.test=0 data.selfplay.states=3 \
+      data.selfplay.seed=1 data.selfplay.worlds=64 paths.root_dir=$sp hydra.run.dir=$sp/run \
+      > $OUT/newstates_selfplay.log 2>&1 && mkdir -p $sp/done
+  fi
+  python3 -m ugm.learn.evaluate ckpt=$2 split=train device=${EVAL_DEVICE:-cuda} wandb_mode=disabled \
+    selfplay_dir=$(dirname $(ls -d $sp/data/selfplay/*/train | head -1)) paths.root_dir=$R \
+    hydra.run.dir=$run/on_newstates > $OUT/${1}_newstates.log 2>&1
 }
 
 imported() {  # name, ckpt: the checkpoint on the imported garments' self-play shards

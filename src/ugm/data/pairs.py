@@ -75,6 +75,13 @@ class PairConfig:
             this widens the proportions (a wider body, longer sleeves) that the procedural set
             holds. Validation and test pairs are never stretched. Measured worse on the CPU
             profile (docs/benchmarks.md, issue 12); off by default.
+        mirror_augment: each training pair is mirrored left to right with probability 1/2
+            (both clouds together, each across the vertical plane through its centroid normal
+            to the table's x axis, the garments' left-right axis as they lie flat). Physics is
+            the same in a mirror and the garments are left-right symmetric up to their mesh, so
+            a mirrored state is one the mirrored moves would have made; positives are index
+            pairs and hold unchanged. It doubles the distinct deformations seen in training.
+            Validation and test pairs are never mirrored.
         object_positives: what corresponds across garments in training pairs: ``"skeleton"``
             (the paper's: the category's skeleton places) or ``"dense"`` (any point whose
             template place the other cloud shows, :func:`dense_object_matches`). Validation
@@ -92,6 +99,7 @@ class PairConfig:
     yaw_augment: float = 0.0
     scale_augment: float = 0.0
     stretch_augment: float = 0.0
+    mirror_augment: bool = False
     object_positives: str = "skeleton"
 
     def __post_init__(self) -> None:
@@ -119,6 +127,10 @@ class PairConfig:
             value = getattr(self, name)
             if not 0.0 <= value < 1.0:
                 raise ValueError(f"pairs.{name} must be in [0, 1), got {value}")
+        if not isinstance(self.mirror_augment, bool):
+            raise ValueError(
+                f"pairs.mirror_augment must be true or false, got {self.mirror_augment!r}"
+            )
         if self.object_positives not in OBJECT_POSITIVES:
             raise ValueError(
                 f"pairs.object_positives must be one of {OBJECT_POSITIVES}, "
@@ -174,6 +186,13 @@ def turned_about_vertical(points: np.ndarray, degrees: float) -> np.ndarray:
     rotation = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]], dtype=points.dtype)
     centroid = points.mean(axis=0)
     return (points - centroid) @ rotation.T + centroid
+
+
+def mirrored_left_right(points: np.ndarray) -> np.ndarray:
+    """(N, 3) points mirrored across the vertical plane through their centroid normal to x."""
+    mirrored = points.copy()
+    mirrored[:, 0] = 2.0 * points[:, 0].mean() - points[:, 0]
+    return mirrored
 
 
 def scaled_about_centroid(points: np.ndarray, factor: float | np.ndarray) -> np.ndarray:
@@ -381,6 +400,9 @@ class PairDataset(torch.utils.data.Dataset):
                 ("points_a", "points_b"), np.broadcast_to(factors, (2, 3)), strict=True
             ):
                 pair[key] = scaled_about_centroid(pair[key], f)
+        if self.config.mirror_augment and not self.fixed and rng.random() < 0.5:
+            for key in ("points_a", "points_b"):
+                pair[key] = mirrored_left_right(pair[key])
         return pair
 
     def _kind(self, rng: np.random.Generator) -> int:
