@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import itertools
 import os
 import signal
@@ -199,6 +200,33 @@ def test_training_resumes_after_a_crash(smoke_run):
     done = [p for p in runs.glob("*/model.ckpt") if p.parent.name != "first"]
     assert len(done) == 1
     assert torch.load(done[0], weights_only=True)["global_step"] == 18
+
+
+def test_a_finished_run_continues_from_its_checkpoint_to_more_steps(smoke_run):
+    """``resume=<model.ckpt>`` with a larger ``max_steps``: one training spread over several
+    sessions (a GPU lease each, each on fresh self-play data) continues its step count,
+    optimiser and learning curve instead of starting again."""
+    root, _, run_dir, _ = smoke_run
+    first = torch.load(run_dir / "model.ckpt", weights_only=False)
+    more = root / "continued"
+    proc = _ugm_train(smoke_run, "trainer.max_steps=18", f"resume={run_dir / 'model.ckpt'}",
+                      f"hydra.run.dir={more}", "logger.wandb.mode=disabled")  # fmt: skip
+    log, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, log[-3000:]
+    assert f"resuming from {run_dir / 'model.ckpt'}" in log
+    ckpt = torch.load(more / "model.ckpt", weights_only=False)
+    assert first["global_step"] == 12 and ckpt["global_step"] == 18
+    steps = [point["step"] for point in ckpt["learning_curve"]]
+    assert steps[: len(first["learning_curve"])] == [p["step"] for p in first["learning_curve"]]
+    assert max(steps) == 18  # the curve goes on past the first run's end
+    moments = ckpt["optimizer_states"][0]["state"][0]["step"]
+    assert int(moments) == 18  # Adam's own step count went on too: its moments were kept
+    with open(more / "csv" / "version_0" / "metrics.csv") as f:
+        logged = [row for row in csv.DictReader(f) if row["train/lr"]]
+    assert logged and min(int(row["step"]) for row in logged) > 12  # no step trained twice
+    # the cosine rate runs on to the new end (at the old one it would stay at its floor)
+    floor = first["hyper_parameters"]["lr"] * first["hyper_parameters"]["lr_floor"]
+    assert max(float(row["train/lr"]) for row in logged) > 1.5 * floor
 
 
 def test_a_run_cut_off_resumes_in_its_own_run_directory(tmp_path):

@@ -22,7 +22,14 @@
 #     over three calls: LIMIT=560 STEPS=6000 EXTRA="<the data's> trainer.checkpoint_every_steps=200" \
 #     bash tools/gpu_corr_job.sh full    # the same command in each call
 #   TRAIN_EVAL=0 ...  # skips the measurement on training garments
-#   KEEP_CKPT=1 ...   # brings each trained model.ckpt back under $OUT (~18 MiB each)
+#   KEEP_CKPT=1 ...   # brings each trained checkpoint back under $OUT in 15 MiB parts
+#     # (<job>_ckpt.aa, .ab; cat them together): model.ckpt, or checkpoints/last.ckpt of a run
+#     # that LIMIT cut, which every measurement then uses too
+#   RESUME=<ckpt> ... # each job continues that checkpoint's run (its weights, optimiser, step
+#     # and learning curve) on this call's data, up to STEPS: one training spread over leases,
+#     # each lease adding fresh self-play states (DEVELOPERS.md); the checkpoint is measured
+#     # on the same held-out pairs ("before" in <job>.txt), so each lease's gain is paired
+#     # (the same pairs where trainer.eval_pairs is ugm-eval-corr's 200, as gpu_quick's)
 #   NEWSTATES=1 ...   # also measures each checkpoint on new moves (self-play seed 1) of the first
 #     # 64 training garments: seen garments in unseen states
 #   YAW=1 ...         # and its error with the test pairs' second cloud turned (tools/yaw_probe.py)
@@ -95,32 +102,49 @@ PY
 train() {  # name
   local name=$1 run=$R/outputs/$1 t0=$(date +%s)
   timeout ${LIMIT:-0} python3 -m ugm.train category=tops experiment=${EXPERIMENT:-gpu_quick} logger.wandb.mode=disabled \
-    paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS trainer.steps_per_epoch=$((STEPS / 4))} ${EXTRA:-} $(overrides $name) \
-    > $OUT/$name.log 2>&1
+    paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS trainer.steps_per_epoch=$((STEPS / 4))} \
+    ${RESUME:+resume=$RESUME} ${EXTRA:-} $(overrides $name) > $OUT/$name.log 2>&1
   local rc=$? t1=$(date +%s)
   cp $run/metrics.json $OUT/${name}_metrics.json 2>/dev/null
   cp $run/fit-profile.txt $OUT/${name}_profile.txt 2>/dev/null  # with EXTRA=trainer.profiler=simple
   [ -e $OUT/learning_curve.png ] || cp $run/learning_curve.png $run/correspondence.png $OUT/ 2>/dev/null
+  # the finished model, or the last periodic checkpoint of a run that LIMIT cut
+  local ckpt=$run/model.ckpt
+  [ -e $ckpt ] || ckpt=$run/checkpoints/last.ckpt
+  [ -e $ckpt ] || ckpt=
+  if [ -n "$ckpt" ] && [ ! -e $run/metrics.json ]; then  # cut: measure it as a finished run is
+    measure $name $ckpt test $run/on_test > $OUT/${name}_test.log 2>&1 && cp $run/on_test/metrics.json $OUT/${name}_metrics.json
+  fi
+  # KEEP_CKPT=1: the checkpoint comes back too, in parts under $OUT's 16 MiB a file
+  [ -n "$ckpt" ] && [ "${KEEP_CKPT:-0}" = 1 ] && split -b 15M $ckpt $OUT/${name}_ckpt.
   # the same measurement on training garments: how much of the error is generalisation
-  local ckpt=$(ls $run/*.ckpt 2>/dev/null | head -1)
-  # KEEP_CKPT=1: the trained model comes back too (~18 MiB), for analyses on the CPU afterwards
-  [ -n "$ckpt" ] && [ "${KEEP_CKPT:-0}" = 1 ] && cp $ckpt $OUT/${name}_model.ckpt
-  [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && python3 -m ugm.learn.evaluate ckpt=$ckpt split=train device=${EVAL_DEVICE:-cuda} \
-    wandb_mode=disabled paths.root_dir=$R hydra.run.dir=$run/on_train \
-    > $OUT/${name}_train.log 2>&1
+  [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && measure $name $ckpt train $run/on_train > $OUT/${name}_train.log 2>&1
+  # RESUME's checkpoint on the same held-out pairs, before this call's training: the pair
+  [ -n "${RESUME:-}" ] && [ ! -e $R/outputs/before/metrics.json ] && \
+    measure $name $RESUME test $R/outputs/before > $OUT/before.log 2>&1
   if [ -n "${IMPORTED:-}" ] && [ -n "$ckpt" ]; then
     imported $name $ckpt
   fi
   [ "${NEWSTATES:-0}" = 1 ] && [ -n "$ckpt" ] && newstates $name $ckpt
   [ "${YAW:-0}" = 1 ] && [ -n "$ckpt" ] && python3 tools/yaw_probe.py $ckpt \
-    $(dirname $(ls -d $R/data/selfplay/*/test | head -1)) test 96 0 15 30 45 90 180 > $OUT/${name}_yaw.txt 2>&1
+    $(data_dir $name) test 96 0 15 30 45 90 180 > $OUT/${name}_yaw.txt 2>&1
   { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)" \
       "$(grep -oE 'self-play: 100%[^]]*]' $OUT/$name.log | tail -1)"
     summary $OUT/${name}_metrics.json test
+    [ -n "${RESUME:-}" ] && summary $R/outputs/before/metrics.json before
     summary $run/on_train/metrics.json train
     [ -n "${IMPORTED:-}" ] && summary $run/on_imported/metrics.json imported
     [ "${NEWSTATES:-0}" = 1 ] && summary $run/on_newstates/metrics.json newstates
     [ "${YAW:-0}" = 1 ] && tail -n 8 $OUT/${name}_yaw.txt; } > $OUT/$name.txt
+}
+
+data_dir() {  # job name -> the self-play data set it trained on (its log names it)
+  grep -oE 'self-play data: [^ ]+' $OUT/$1.log | tail -1 | cut -d' ' -f3
+}
+
+measure() {  # job name, ckpt, split, run dir: ugm-eval-corr's numbers on the job's data
+  python3 -m ugm.learn.evaluate ckpt=$2 split=$3 device=${EVAL_DEVICE:-cuda} wandb_mode=disabled \
+    selfplay_dir=$(data_dir $1) paths.root_dir=$R hydra.run.dir=$4
 }
 
 generate() {  # the self-play data alone (job "generate"), so that a data set too large for one

@@ -12,6 +12,7 @@
 #     # (the others start from the states lists saved: the default settings' drop)
 #   JOBS="lists rebuild fast_moved_rebuild" bash tools/gpu_sim_job.sh  # BVH rebuilt once a frame
 #   JOBS="lists moved_graph fast_moved_graph" bash tools/gpu_sim_job.sh  # moved in a CUDA graph
+#   JOBS=quick_fast bash tools/gpu_sim_job.sh  # self-play and audit, gpu_quick physics, fast or not
 # $OUT gets the bench logs (the per-kernel tables) and their JSON rows.
 set -uo pipefail
 source tools/gpu_env.sh  # PYTHONPATH, and the kernels compiled ahead of time if carried
@@ -73,6 +74,22 @@ if [[ $JOBS == *" selfplay "* ]]; then
   python3 -m ugm.data.bench --device cuda:0 --worlds ${SELFPLAY_WORLDS:-16} --states 2 \
     --out $OUT/selfplay_default.json > $OUT/selfplay_default.log 2>&1
   echo "selfplay_default: rc=$?" >> $OUT/gpu.txt
+fi
+# the fast schedule on self-play's moves with gpu_quick's physics (tiny tops, sim=cpu), the
+# physics issue 12's data is made with: samples/s and the audit at scale, each beside the
+# profile as it is (on the 2-core CPU: 1.35x, cloth through cloth in 2 of 4 tops against 1)
+FAST="cloth.self_contact_truncation=iteration cloth.color_bending=false"
+if [[ $JOBS == *" quick_fast "* ]]; then
+  for name in quick quick_fast; do
+    set_fast=(); [ $name = quick_fast ] && set_fast=(--set $FAST)
+    python3 -m ugm.data.bench --device cuda:0 --profile cpu --resolution tiny \
+      --worlds ${QUICK_WORLDS:-256} --states 2 "${set_fast[@]}" --out $OUT/selfplay_$name.json \
+      > $OUT/selfplay_$name.log 2>&1
+    echo "selfplay_$name: rc=$?" >> $OUT/gpu.txt
+    python3 -m ugm.sim.audit --device cuda:0 --profile cpu --resolution tiny \
+      --worlds ${AUDIT_WORLDS:-100} "${set_fast[@]}" --out $OUT/audit_$name.json > $OUT/audit_$name.log 2>&1
+    echo "audit_$name: rc=$?" >> $OUT/gpu.txt
+  done
 fi
 # the physics kept honest at scale: layer order, pinned flings, garments still moving, divergence
 if [[ $JOBS == *" audit "* ]]; then
