@@ -113,15 +113,15 @@ train() {  # name
   [ -e $ckpt ] || ckpt=$run/checkpoints/last.ckpt
   [ -e $ckpt ] || ckpt=
   if [ -n "$ckpt" ] && [ ! -e $run/metrics.json ]; then  # cut: measure it as a finished run is
-    measure $name $ckpt test $run/on_test > $OUT/${name}_test.log 2>&1 && cp $run/on_test/metrics.json $OUT/${name}_metrics.json
+    measure $(data_dir $name) $ckpt test $run/on_test > $OUT/${name}_test.log 2>&1 && cp $run/on_test/metrics.json $OUT/${name}_metrics.json
   fi
   # KEEP_CKPT=1: the checkpoint comes back too, in parts under $OUT's 16 MiB a file
   [ -n "$ckpt" ] && [ "${KEEP_CKPT:-0}" = 1 ] && split -b 15M $ckpt $OUT/${name}_ckpt.
   # the same measurement on training garments: how much of the error is generalisation
-  [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && measure $name $ckpt train $run/on_train > $OUT/${name}_train.log 2>&1
+  [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && measure $(data_dir $name) $ckpt train $run/on_train > $OUT/${name}_train.log 2>&1
   # RESUME's checkpoint on the same held-out pairs, before this call's training: the pair
   [ -n "${RESUME:-}" ] && [ ! -e $R/outputs/before/metrics.json ] && \
-    measure $name $RESUME test $R/outputs/before > $OUT/before.log 2>&1
+    measure $(data_dir $name) $RESUME test $R/outputs/before > $OUT/before.log 2>&1
   if [ -n "${IMPORTED:-}" ] && [ -n "$ckpt" ]; then
     imported $name $ckpt
   fi
@@ -142,9 +142,9 @@ data_dir() {  # job name -> the self-play data set it trained on (its log names 
   grep -oE 'self-play data: [^ ]+' $OUT/$1.log | tail -1 | cut -d' ' -f3
 }
 
-measure() {  # job name, ckpt, split, run dir: ugm-eval-corr's numbers on the job's data
+measure() {  # self-play dir, ckpt, split, run dir: ugm-eval-corr's numbers on that data
   python3 -m ugm.learn.evaluate ckpt=$2 split=$3 device=${EVAL_DEVICE:-cuda} wandb_mode=disabled \
-    selfplay_dir=$(data_dir $1) paths.root_dir=$R hydra.run.dir=$4
+    selfplay_dir=$1 paths.root_dir=$R hydra.run.dir=$4
 }
 
 generate() {  # the self-play data alone (job "generate"), so that a data set too large for one
@@ -166,9 +166,8 @@ newstates() {  # name, ckpt: the checkpoint on new moves (another self-play seed
       data.selfplay.seed=1 data.selfplay.worlds=64 paths.root_dir=$sp hydra.run.dir=$sp/run \
       > $OUT/newstates_selfplay.log 2>&1 && mkdir -p $sp/done
   fi
-  python3 -m ugm.learn.evaluate ckpt=$2 split=train device=${EVAL_DEVICE:-cuda} wandb_mode=disabled \
-    selfplay_dir=$(dirname $(ls -d $sp/data/selfplay/*/train | head -1)) paths.root_dir=$R \
-    hydra.run.dir=$run/on_newstates > $OUT/${1}_newstates.log 2>&1
+  measure $(dirname $(ls -d $sp/data/selfplay/*/train | head -1)) $2 train $run/on_newstates \
+    > $OUT/${1}_newstates.log 2>&1
 }
 
 imported() {  # name, ckpt: the checkpoint on the imported garments' self-play shards
@@ -178,9 +177,8 @@ imported() {  # name, ckpt: the checkpoint on the imported garments' self-play s
       data.garments.train=0 data.garments.val=0 data.garments.source=$PWD/$IMPORTED \
       paths.root_dir=$sp hydra.run.dir=$sp/run > $OUT/imported_selfplay.log 2>&1 && mkdir -p $sp/done
   fi
-  python3 -m ugm.learn.evaluate ckpt=$2 device=${EVAL_DEVICE:-cuda} wandb_mode=disabled \
-    selfplay_dir=$(dirname $(ls -d $sp/data/selfplay/*/test | head -1)) paths.root_dir=$R \
-    hydra.run.dir=$run/on_imported > $OUT/${1}_imported.log 2>&1
+  measure $(dirname $(ls -d $sp/data/selfplay/*/test | head -1)) $2 test $run/on_imported \
+    > $OUT/${1}_imported.log 2>&1
 }
 
 if [ "${PARALLEL:-0}" = 1 ] && [ $# -gt 1 ]; then
