@@ -15,6 +15,8 @@ Env:
            physics fling from the same states), else made under these overrides and written
   GIF=DIR  a rollout GIF per world (GIF_WORLDS: only these world indices)
   OUT=FILE the printed JSON line appended to FILE as well
+  REST=N   after the fling's own settling, settle up to N frames more before judging (so that
+           a garment still moving is judged at rest)
 """
 
 import json
@@ -88,6 +90,7 @@ recorder = FrameRecorder(sim, gif_worlds, every=3) if os.environ.get("GIF") else
 if recorder:
     sim.frame_callbacks.append(recorder)
 results = sim.fling(pick)
+rest_frames = sim.settle(max_frames=int(os.environ["REST"])) if os.environ.get("REST") else 0
 q = sim.positions()
 after = [metrics.coverage(q[w], g) for w, g in enumerate(garments)]
 t_end = time.time()
@@ -119,6 +122,7 @@ line = json.dumps(
         "states_s": round(t_fling - t0),
         "fling_s": round(t_end - t_fling),
         "frames": int(sim.frames_simulated),
+        "rest_frames": rest_frames,
     }
 )
 print(line, flush=True)
