@@ -90,7 +90,10 @@ recorder = FrameRecorder(sim, gif_worlds, every=3) if os.environ.get("GIF") else
 if recorder:
     sim.frame_callbacks.append(recorder)
 results = sim.fling(pick)
-rest_frames = sim.settle(max_frames=int(os.environ["REST"])) if os.environ.get("REST") else 0
+rest = os.environ.get("REST", "0")
+if not rest.isdigit():
+    sys.exit(f"REST must be a whole number of frames, got {rest!r}")
+rest_frames = sim.settle(max_frames=int(rest)) if int(rest) else 0
 q = sim.positions()
 after = [metrics.coverage(q[w], g) for w, g in enumerate(garments)]
 t_end = time.time()
