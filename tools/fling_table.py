@@ -50,6 +50,7 @@ profile_overrides, resolution, profile_seeds = PROFILES[profile]
 rest = os.environ.get("REST", "0")
 if not rest.isdigit():
     sys.exit(f"REST must be a whole number of frames, got {rest!r}")
+rest = int(rest)
 seeds = [int(s) for s in os.environ.get("SEEDS", profile_seeds).split()]
 cfg = conf.compose("train", [*profile_overrides, *(f"sim.{kv}" for kv in overrides)])
 config = SimConfig.from_dict(OmegaConf.to_container(cfg.sim, resolve=True))
@@ -93,7 +94,7 @@ recorder = FrameRecorder(sim, gif_worlds, every=3) if os.environ.get("GIF") else
 if recorder:
     sim.frame_callbacks.append(recorder)
 results = sim.fling(pick)
-rest_frames = sim.settle(max_frames=int(rest)) if int(rest) else 0
+rest_frames = sim.settle(max_frames=rest)
 q = sim.positions()
 after = [metrics.coverage(q[w], g) for w, g in enumerate(garments)]
 t_end = time.time()

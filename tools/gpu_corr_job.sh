@@ -104,7 +104,7 @@ train() {  # name
   timeout ${LIMIT:-0} python3 -m ugm.train category=tops experiment=${EXPERIMENT:-gpu_quick} logger.wandb.mode=disabled \
     paths.root_dir=$R hydra.run.dir=$run ${STEPS:+trainer.max_steps=$STEPS trainer.steps_per_epoch=$((STEPS / 4))} \
     ${RESUME:+resume=$RESUME} ${EXTRA:-} $(overrides $name) > $OUT/$name.log 2>&1
-  local rc=$? t1=$(date +%s)
+  local rc=$? t1=$(date +%s) data=$(data_dir $name)
   cp $run/metrics.json $OUT/${name}_metrics.json 2>/dev/null
   cp $run/fit-profile.txt $OUT/${name}_profile.txt 2>/dev/null  # with EXTRA=trainer.profiler=simple
   [ -e $OUT/learning_curve.png ] || cp $run/learning_curve.png $run/correspondence.png $OUT/ 2>/dev/null
@@ -113,21 +113,21 @@ train() {  # name
   [ -e $ckpt ] || ckpt=$run/checkpoints/last.ckpt
   [ -e $ckpt ] || ckpt=
   if [ -n "$ckpt" ] && [ ! -e $run/metrics.json ]; then  # cut: measure it as a finished run is
-    measure $(data_dir $name) $ckpt test $run/on_test > $OUT/${name}_test.log 2>&1 && cp $run/on_test/metrics.json $OUT/${name}_metrics.json
+    measure $data $ckpt test $run/on_test > $OUT/${name}_test.log 2>&1 && cp $run/on_test/metrics.json $OUT/${name}_metrics.json
   fi
   # KEEP_CKPT=1: the checkpoint comes back too, in parts under $OUT's 16 MiB a file
   [ -n "$ckpt" ] && [ "${KEEP_CKPT:-0}" = 1 ] && split -b 15M $ckpt $OUT/${name}_ckpt.
   # the same measurement on training garments: how much of the error is generalisation
-  [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && measure $(data_dir $name) $ckpt train $run/on_train > $OUT/${name}_train.log 2>&1
+  [ -n "$ckpt" ] && [ "${TRAIN_EVAL:-1}" = 1 ] && measure $data $ckpt train $run/on_train > $OUT/${name}_train.log 2>&1
   # RESUME's checkpoint on the same held-out pairs, before this call's training: the pair
   [ -n "${RESUME:-}" ] && [ ! -e $R/outputs/before/metrics.json ] && \
-    measure $(data_dir $name) $RESUME test $R/outputs/before > $OUT/before.log 2>&1
+    measure $data $RESUME test $R/outputs/before > $OUT/before.log 2>&1
   if [ -n "${IMPORTED:-}" ] && [ -n "$ckpt" ]; then
     imported $name $ckpt
   fi
   [ "${NEWSTATES:-0}" = 1 ] && [ -n "$ckpt" ] && newstates $name $ckpt
   [ "${YAW:-0}" = 1 ] && [ -n "$ckpt" ] && python3 tools/yaw_probe.py $ckpt \
-    $(data_dir $name) test 96 0 15 30 45 90 180 > $OUT/${name}_yaw.txt 2>&1
+    $data test 96 0 15 30 45 90 180 > $OUT/${name}_yaw.txt 2>&1
   { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)" \
       "$(grep -oE 'self-play: 100%[^]]*]' $OUT/$name.log | tail -1)"
     summary $OUT/${name}_metrics.json test

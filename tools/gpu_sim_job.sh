@@ -26,6 +26,8 @@ bench() {  # name, extra bench arguments...
     > $OUT/$name.log 2>&1
   echo "$name: rc=$?" >> $OUT/gpu.txt
 }
+# the fast schedule: truncation once an iteration, colours without bending
+FAST="cloth.self_contact_truncation=iteration cloth.color_bending=false"
 bench lists --worlds $WORLDS --save-state /tmp/start_{worlds}.npz
 # (the table plane off, and no friction cap: they run in our kernels, so Newton's would not)
 bench newton --worlds $WORLDS --state /tmp/start_{worlds}.npz --set cloth.self_contact_lists=false \
@@ -33,29 +35,29 @@ bench newton --worlds $WORLDS --state /tmp/start_{worlds}.npz --set cloth.self_c
 bench own_colour --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_truncation=own_colour
 bench fast --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
-  --set cloth.self_contact_truncation=iteration cloth.color_bending=false
+  --set $FAST
 bench fast_once --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
-  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  --set $FAST \
   cloth.self_contact_detection=once
 bench fast_load3 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
-  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  --set $FAST \
   cloth.self_friction_load=3
 # detection only where the cloth moved (no CUDA graph in this mode), and with it a small gap,
 # whose motion budget the extra detections give back where the cloth moves fast
 bench moved --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_detection=moved
 bench fast_moved --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
-  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  --set $FAST \
   cloth.self_contact_detection=moved
 bench fast_moved_gap4 --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
-  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  --set $FAST \
   cloth.self_contact_detection=moved cloth.self_contact_gap=0.004
 # `moved` inside the CUDA graph (its detections conditional nodes, wp.capture_if under capture;
 # the default since the H100 measured it: one top 305 -> 50 ms a frame, 64 tops 1,248 -> 1,231)
 bench moved_graph --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds --graphs on \
   --set cloth.self_contact_detection=moved
 bench fast_moved_graph --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds --graphs on \
-  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  --set $FAST \
   cloth.self_contact_detection=moved
 # the BVHs rebuilt from the current positions once a frame instead of refitted (built on the
 # flat garments, refitted boxes of crumpled cloth overlap: on the CPU a tiny top's edge-edge
@@ -63,7 +65,7 @@ bench fast_moved_graph --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample
 bench rebuild --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
   --set cloth.self_contact_rebuild_bvh=true
 bench fast_moved_rebuild --worlds $WORLDS --state /tmp/start_{worlds}.npz --sample-worlds \
-  --set cloth.self_contact_truncation=iteration cloth.color_bending=false \
+  --set $FAST \
   cloth.self_contact_detection=moved cloth.self_contact_rebuild_bvh=true
 # self-play samples/s, recycling worlds against lockstep: gpu_quick's data (52 tiny tops, the
 # light physics) and the default physics on default tops
@@ -78,7 +80,6 @@ fi
 # the fast schedule on self-play's moves with gpu_quick's physics (tiny tops, sim=cpu), the
 # physics issue 12's data is made with: samples/s and the audit at scale, each beside the
 # profile as it is (on the 2-core CPU: 1.35x, cloth through cloth in 2 of 4 tops against 1)
-FAST="cloth.self_contact_truncation=iteration cloth.color_bending=false"
 if [[ $JOBS == *" quick_fast "* ]]; then
   for name in quick quick_fast; do
     set_fast=(); [ $name = quick_fast ] && set_fast=(--set $FAST)
