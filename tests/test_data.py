@@ -150,7 +150,11 @@ def test_far_negatives_are_uniform_over_the_far_points():
 def test_yaw_augment_turns_training_clouds_only(smoke_shards):
     shards = smoke_shards.load("train")
     plain, turned = (
-        PairDataset(shards, PairConfig(points=256, positives=4, yaw_augment=yaw), length=2)
+        PairDataset(
+            shards,
+            PairConfig(points=256, positives=4, yaw_augment=yaw, mirror_augment=False),
+            length=2,
+        )
         for yaw in (0.0, 180.0)
     )
     a, b = plain[0], turned[0]  # the same draws; only the turn differs
@@ -174,7 +178,11 @@ def test_scale_augment_scales_training_clouds_by_one_factor_per_garment(smoke_sh
     factors = {DEFORM: [], OBJECT: []}
     for i in range(8):
         a, b = (
-            PairDataset(shards, PairConfig(points=256, positives=4, scale_augment=s), length=8)[i]
+            PairDataset(
+                shards,
+                PairConfig(points=256, positives=4, scale_augment=s, mirror_augment=False),
+                length=8,
+            )[i]
             for s in (0.0, 0.3)
         )
         assert all(np.array_equal(a[k], b[k]) for k in a if k not in ("points_a", "points_b"))
@@ -202,7 +210,11 @@ def test_stretch_augment_stretches_each_horizontal_axis_by_its_own_factor(smoke_
     factors = {DEFORM: [], OBJECT: []}
     for i in range(8):
         a, b = (
-            PairDataset(shards, PairConfig(points=256, positives=4, stretch_augment=t), length=8)[i]
+            PairDataset(
+                shards,
+                PairConfig(points=256, positives=4, stretch_augment=t, mirror_augment=False),
+                length=8,
+            )[i]
             for t in (0.0, 0.3)
         )
         assert all(np.array_equal(a[k], b[k]) for k in a if k not in ("points_a", "points_b"))

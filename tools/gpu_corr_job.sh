@@ -30,7 +30,7 @@
 #     # each lease adding fresh self-play states (DEVELOPERS.md); the checkpoint is measured
 #     # on the same held-out pairs ("before" in <job>.txt), so each lease's gain is paired
 #     # (the same pairs where trainer.eval_pairs is ugm-eval-corr's 200, as gpu_quick's)
-#   pts5k_mirror: pts5k with half the training pairs mirrored left to right (data.pairs.mirror_augment)
+#   pts5k_nomirror: pts5k without data.pairs.mirror_augment (on by default since 2026-12-24)
 #   NEWSTATES=1 ...   # also measures each checkpoint on new moves (self-play seed 1) of the first
 #     # 64 training garments: seen garments in unseen states
 #   YAW=1 ...         # and its error with the test pairs' second cloud turned (tools/yaw_probe.py)
@@ -67,7 +67,7 @@ overrides() {  # job name -> its overrides
     wide) echo "model.width=2" ;;  # every MLP twice as wide (4.4 M parameters against 1.5 M)
     bar10) echo "trainer.progress_every_steps=10" ;;  # the bar's per-step GPU sync, 1 in 10
     pts5k) echo "data.pairs.train_points=5000 trainer.progress_every_steps=10" ;;  # the authors' 5,000 training points
-    pts5k_mirror) echo "$(overrides pts5k) data.pairs.mirror_augment=true" ;;  # half the pairs mirrored left to right
+    pts5k_nomirror) echo "$(overrides pts5k) data.pairs.mirror_augment=false" ;;  # no pair mirrored (the default before 2026-12-24)
     dense_yaw30) echo "$DENSE data.pairs.yaw_augment=30" ;;
     dense_deform) echo "$DENSE data.pairs.object_fraction=0.25" ;;
     dense_wd) echo "$DENSE trainer.weight_decay=1e-3" ;;

@@ -81,7 +81,9 @@ class PairConfig:
             the same in a mirror and the garments are left-right symmetric up to their mesh, so
             a mirrored state is one the mirrored moves would have made; positives are index
             pairs and hold unchanged. It doubles the distinct deformations seen in training.
-            Validation and test pairs are never mirrored.
+            Validation and test pairs are never mirrored. Measured on one GPU lease's data
+            (docs/benchmarks.md, issue 12): held-out deformation error 12% lower on that lease's
+            test pairs, 4% on another lease's; on by default.
         object_positives: what corresponds across garments in training pairs: ``"skeleton"``
             (the paper's: the category's skeleton places) or ``"dense"`` (any point whose
             template place the other cloud shows, :func:`dense_object_matches`). Validation
@@ -99,7 +101,7 @@ class PairConfig:
     yaw_augment: float = 0.0
     scale_augment: float = 0.0
     stretch_augment: float = 0.0
-    mirror_augment: bool = False
+    mirror_augment: bool = True
     object_positives: str = "skeleton"
 
     def __post_init__(self) -> None:

@@ -31,7 +31,7 @@ pairs:
   yaw_augment: 0.0      # degrees: training clouds turned about the vertical by up to +-this
   scale_augment: 0.0    # training clouds scaled about their centroid by 1 +- up to this
   stretch_augment: 0.0  # and along each horizontal axis by its own 1 +- up to this
-  mirror_augment: false # training pairs mirrored left to right (both clouds), half of them
+  mirror_augment: true  # training pairs mirrored left to right (both clouds), half of them
   object_fraction: 0.5  # cross-object pairs among all pairs (the rest cross-deformation)
   object_positives: skeleton  # cross-object positives in training: skeleton (the paper's) or
                               # dense (every point whose template place the other cloud shows)
