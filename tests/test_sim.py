@@ -947,6 +947,8 @@ def test_audit_counts_what_a_speed_up_must_not_give_away(tmp_path, capsys):
     assert png.stat().st_size > 0
     table = capsys.readouterr().out
     assert "| flung garment pinned in mid-air | 0 | 1 |" in table
+    for phase in ("crumpled", "flung", "dropped"):  # a line as each phase ends
+        assert f"round 1/1: {phase}" in table
     checks = dict(
         (name, (failed, n)) for name, failed, n in audit.summary([row, {**row, "pinned": True}])
     )

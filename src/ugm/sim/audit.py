@@ -73,7 +73,7 @@ def audit(
         fall_seconds: free frames after a fling's release before the pinned check, s.
         pinned_height: mean height above which a flung garment counts as pinned, m.
         rest_speed: mean particle speed above which a settled garment counts as moving, m/s.
-        progress: called with a line after every round.
+        progress: called with a line after each phase (crumple, fling, drop) of every round.
     """
     garments = [make_garment("tops", seed=seed + w, resolution=resolution) for w in range(worlds)]
     pairs = [metrics.layer_pairs(g) for g in garments]
@@ -87,6 +87,7 @@ def audit(
         sim.random_deform(moves, seed=[int(s) for s in rng.integers(2**31, size=worlds)])
         crumpled = _layers(sim, garments, pairs)
         crumpled_speed = _mean_speeds(sim)
+        progress(f"round {r + 1}/{rounds}: crumpled, {time.perf_counter() - start:.0f} s")
         q = sim.positions()
         names = [FLING_PAIRS[i] for i in rng.integers(len(FLING_PAIRS), size=worlds)]
         pick = np.stack(
@@ -100,6 +101,7 @@ def audit(
         q = sim.positions()
         heights = [float(p[:, 2].mean()) for p in q]
         after_fling = _layers(sim, garments, pairs)
+        progress(f"round {r + 1}/{rounds}: flung, {time.perf_counter() - start:.0f} s")
         height = float(rng.uniform(*DROP_HEIGHT))
         sim.drop(height=height, seed=[int(s) for s in rng.integers(2**31, size=worlds)])
         after_drop = _layers(sim, garments, pairs)
@@ -134,7 +136,7 @@ def audit(
             )
         pinned = sum(row["pinned"] for row in rows[-worlds:])
         progress(
-            f"round {r + 1}/{rounds}: {pinned} of {worlds} flings pinned, "
+            f"round {r + 1}/{rounds}: dropped; {pinned} of {worlds} flings pinned, "
             f"{time.perf_counter() - start:.0f} s"
         )
     return rows
