@@ -8,9 +8,11 @@ the template coordinates of the predicted and the true place (x, y in [-1, 1], z
 ``layer``, the same place on the other layer (front for back); ``mirror``, the place mirrored
 left for right (either layer); ``other``, anywhere else. Printed for ours and geometric, on
 deform and object pairs: the share of queries in each class and the share of the summed error
-they carry.
+they carry. Then, for deform pairs, the queries by how far their point moved between the two
+states (table frame, cm): where the network leads geometry and where it does not.
 """
 
+import itertools
 import sys
 from pathlib import Path
 
@@ -35,6 +37,8 @@ shards = [Shard.load(p) for p in sorted((data / split).glob("*.npz"))]
 dataset = PairDataset(shards, pairs, length=n_pairs, seed=0, fixed=True)
 model = descriptor.model.eval()
 found = {"ours": [], "geometric": []}
+moved = []  # (Q,) per batch: how far each valid query's point moved between the states, m
+from_flat = []  # (Q,) per batch: the query's pair joins the flat state to a moved one
 with torch.no_grad():
     for batch in torch.utils.data.DataLoader(dataset, batch_size=8):
         features_a, features_b = model(torch.cat([batch["points_a"], batch["points_b"]])).chunk(2)
@@ -46,6 +50,10 @@ with torch.no_grad():
         truth_flat = _gather(batch["flat_b"], batch["positive_b"])  # (B, P, 3)
         truth_template = _gather(batch["template_b"], batch["positive_b"])  # (B, P, 3)
         kind = batch["kind"][:, None].expand_as(valid)
+        here = _gather(batch["points_a"], query)  # (B, P, 3) the query point in state a
+        there = _gather(batch["points_b"], batch["positive_b"])  # its true match in state b
+        moved.append((there - here).norm(dim=-1)[valid])
+        from_flat.append(batch["from_flat"][:, None].expand_as(valid)[valid])
         for name, guess in predicted.items():
             error = (_gather(batch["flat_b"], guess) - truth_flat).norm(dim=-1)  # (B, P) m
             template = _gather(batch["template_b"], guess)
@@ -70,3 +78,19 @@ for name, parts in found.items():
             f"{name:9s} {title:6s} {keep.sum():4d} queries, mean {100 * e.mean():5.2f} cm, "
             f"> 5 cm {100 * wrong.mean():3.0f}%:  {cells}"
         )
+
+moved, from_flat = torch.cat(moved).numpy(), torch.cat(from_flat).numpy()
+BINS = (0.0, 0.02, 0.05, 0.10, 0.20, np.inf)  # m
+print("deform queries by how far their point moved between the states: share, mean error (cm)")
+for pairs_of, flat in (("from flat", True), ("moved -> moved", False)):
+    for name, parts in found.items():
+        error, kind = (torch.cat([p[i] for p in parts]).numpy() for i in (0, 3))
+        keep = (kind == DEFORM) & (from_flat == flat)
+        e, d = error[keep], moved[keep]
+        cells = []
+        for low, high in itertools.pairwise(BINS):
+            m = (d >= low) & (d < high)
+            if m.any():
+                share, mean = 100 * m.mean(), 100 * e[m].mean()
+                cells.append(f"{100 * low:.0f}-{100 * high:.0f}: {share:2.0f}% {mean:5.2f}")
+        print(f"{pairs_of:14s} {name:9s} " + "  ".join(cells))
