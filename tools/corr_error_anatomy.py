@@ -10,6 +10,8 @@ left for right (either layer); ``other``, anywhere else. Printed for ours and ge
 deform and object pairs: the share of queries in each class and the share of the summed error
 they carry. Then, for deform pairs, the queries by how far their point moved between the two
 states (table frame, cm): where the network leads geometry and where it does not.
+``ours+mirror`` is the network matched on its features of each cloud and of the cloud mirrored
+left to right, side by side (the two similarities summed: a test-time mirror ensemble).
 """
 
 import itertools
@@ -20,7 +22,7 @@ import numpy as np
 import torch
 
 from ugm.data import Shard
-from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset
+from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset, mirrored_left_right
 from ugm.learn.correspondence import _gather, feature_matches, geometric_matches
 from ugm.learn.descriptor import Descriptor
 
@@ -36,15 +38,23 @@ shards = [Shard.load(p) for p in sorted((data / split).glob("*.npz"))]
 # fixed pairs (as every measurement's): never augmented, skeleton positives across garments
 dataset = PairDataset(shards, pairs, length=n_pairs, seed=0, fixed=True)
 model = descriptor.model.eval()
-found = {"ours": [], "geometric": []}
+found = {"ours": [], "ours+mirror": [], "geometric": []}
 moved = []  # (Q,) per batch: how far each valid query's point moved between the states, m
 from_flat = []  # (Q,) per batch: the query's pair joins the flat state to a moved one
 with torch.no_grad():
     for batch in torch.utils.data.DataLoader(dataset, batch_size=8):
-        features_a, features_b = model(torch.cat([batch["points_a"], batch["points_b"]])).chunk(2)
+        clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
+        features_a, features_b = model(clouds).chunk(2)  # (B, N, D) each
+        mirrored = torch.stack([torch.from_numpy(mirrored_left_right(c.numpy())) for c in clouds])
+        mirrored_a, mirrored_b = model(mirrored).chunk(2)
         query, valid = batch["positive_a"], batch["positive_valid"]  # (B, P) each
         predicted = {
             "ours": feature_matches(features_a, features_b, query),
+            "ours+mirror": feature_matches(
+                torch.cat([features_a, mirrored_a], -1),
+                torch.cat([features_b, mirrored_b], -1),
+                query,
+            ),
             "geometric": geometric_matches(batch["points_a"], batch["points_b"], query),
         }
         truth_flat = _gather(batch["flat_b"], batch["positive_b"])  # (B, P, 3)
@@ -75,7 +85,7 @@ for name, parts in found.items():
             for cls, m in (("layer", layer), ("mirror", mirror), ("other", other))
         )
         print(
-            f"{name:9s} {title:6s} {keep.sum():4d} queries, mean {100 * e.mean():5.2f} cm, "
+            f"{name:11s} {title:6s} {keep.sum():4d} queries, mean {100 * e.mean():5.2f} cm, "
             f"> 5 cm {100 * wrong.mean():3.0f}%:  {cells}"
         )
 
@@ -93,4 +103,4 @@ for pairs_of, flat in (("from flat", True), ("moved -> moved", False)):
             if m.any():
                 share, mean = 100 * m.mean(), 100 * e[m].mean()
                 cells.append(f"{100 * low:.0f}-{100 * high:.0f}: {share:2.0f}% {mean:5.2f}")
-        print(f"{pairs_of:14s} {name:9s} " + "  ".join(cells))
+        print(f"{pairs_of:14s} {name:11s} " + "  ".join(cells))
