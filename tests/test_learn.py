@@ -164,6 +164,11 @@ def test_checkpoint_is_plain_data_and_loads(smoke_run, smoke_shards):
         d.features(np.full((2000, 3), np.nan))
     with pytest.raises(FileNotFoundError, match=r"nowhere\.ckpt"):
         Descriptor.load(run_dir / "nowhere.ckpt")
+    both = Descriptor.load(out["ckpt"], mirror_ensemble=True)  # the cloud's and its mirror's
+    features = both.features(shard.points[1])
+    assert features.shape == (len(shard.points[1]), 1024) and both.model is not both.network
+    np.testing.assert_allclose(np.linalg.norm(features, axis=1), 1.0, atol=1e-4)
+    assert both.match(features[:5], shard.points[1])[0].tolist() == index.tolist()
 
 
 def _ugm_train(smoke_run, *overrides):
@@ -280,6 +285,16 @@ def test_eval_corr_on_a_checkpoint(smoke_run, tmp_path):
     (run,) = [read_run(p) for p in find_runs(tmp_path)]
     assert run.job_type == "eval_corr" and run.config["ablation"] == "full"
     assert run.summary["ours/all/mean_error_cm"] == pytest.approx(metrics["ours/all/mean_error_cm"])
+    assert run.config["mirror_ensemble"] is False
+    # the test-time mirror ensemble: ours changes, the baselines and the queries do not
+    cfg = conf.compose("eval_corr", [f"ckpt={out['ckpt']}", "pairs=6", "mirror_ensemble=true"])
+    ensemble = run_eval(cfg, tmp_path / "ensemble")
+    assert ensemble["ours/all/queries"] == metrics["ours/all/queries"]
+    assert ensemble["geometric/all/mean_error_cm"] == metrics["geometric/all/mean_error_cm"]
+    assert ensemble["untrained/all/mean_error_cm"] == metrics["untrained/all/mean_error_cm"]
+    assert ensemble["ours/all/mean_error_cm"] != metrics["ours/all/mean_error_cm"]
+    (run,) = [read_run(p) for p in find_runs(tmp_path / "ensemble")]
+    assert run.config["mirror_ensemble"] is True
     cfg = conf.compose("eval_corr", [f"ckpt={tmp_path / 'none.ckpt'}"])
     with pytest.raises(FileNotFoundError, match=r"none\.ckpt"):
         run_eval(cfg, tmp_path)

@@ -16,6 +16,7 @@ from omegaconf import OmegaConf
 from ugm.conf import CONF_DIR
 from ugm.learn import cloud_info_nce, info_nce, weighted_info_nce
 from ugm.models import (
+    MirrorEnsemble,
     PointNet2,
     ball_query,
     farthest_point_sample,
@@ -238,6 +239,29 @@ def test_metric_frame_sees_size_and_position_but_not_placement():
     torch.testing.assert_close(xyz.mean(dim=1), torch.zeros(1, 3), rtol=0, atol=1e-6)
     assert position is xyz  # the centred coordinates are the input points' features
     assert model.set_abstractions[0].mlp[0].in_features == 6  # offsets + position
+
+
+def test_mirror_ensemble_puts_the_mirrors_features_beside_the_clouds():
+    """Twice the length, unit length, cosines the mean of the two networks' cosines, and the
+    ensemble of the mirrored cloud is the ensemble with its halves swapped (a mirror about the
+    cloud's own centroid, left to right: x only)."""
+    torch.manual_seed(2)
+    model = PointNet2(**SMALL, feature_dim=16).eval()
+    ensemble = MirrorEnsemble(model)
+    points = _cloud(2, 300, seed=5) + torch.tensor([0.3, -0.2, 0.0])
+    mirrored = points.clone()
+    mirrored[..., 0] = 2 * points[..., 0].mean(dim=1, keepdim=True) - points[..., 0]
+    with torch.no_grad():
+        both, of_mirror = ensemble(points), ensemble(mirrored)  # (2, 300, 32) each
+        plain, plain_mirrored = model(points), model(mirrored)  # (2, 300, 16) each
+    assert both.shape == (2, 300, 32)
+    torch.testing.assert_close(both.norm(dim=-1), torch.ones(2, 300), rtol=0, atol=1e-5)
+    cosine = both[0] @ both[1].T  # (300, 300)
+    mean = (plain[0] @ plain[1].T + plain_mirrored[0] @ plain_mirrored[1].T) / 2
+    torch.testing.assert_close(cosine, mean, rtol=0, atol=1e-5)
+    swapped = torch.cat([both[..., 16:], both[..., :16]], dim=-1)
+    torch.testing.assert_close(of_mirror, swapped, rtol=0, atol=1e-4)
+    assert (of_mirror - both).abs().max() > 1e-3  # the mirror is another cloud to the network
 
 
 def test_old_unit_frame_checkpoints_load(tmp_path):

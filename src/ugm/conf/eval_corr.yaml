@@ -8,6 +8,7 @@ selfplay_dir: null  # self-play directory (e.g. of imported garments); null = th
 split: test
 pairs: 200          # fixed random pairs (half cross-deformation, half cross-object)
 seed: 0
+mirror_ensemble: false  # ours matched on features of each cloud and of its mirror (ugm.models.MirrorEnsemble)
 device: cpu
 wandb_mode: offline
 hydra:

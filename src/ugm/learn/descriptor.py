@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ugm.models import PointNet2, match_features
+from ugm.models import MirrorEnsemble, PointNet2, match_features
 
 
 class Descriptor:
@@ -19,18 +19,29 @@ class Descriptor:
         category: the garment category it was trained on.
         device: torch device to run on.
         hparams: the checkpoint's hyper-parameters (data, pairs, phases, ablation, ...).
+        mirror_ensemble: features are the network's of each cloud beside those of its mirror
+            (:class:`ugm.models.MirrorEnsemble`, twice the length); ``model`` stays the network.
     """
 
     def __init__(
-        self, model: PointNet2, *, category: str, device: str = "cpu", hparams: dict | None = None
+        self,
+        model: PointNet2,
+        *,
+        category: str,
+        device: str = "cpu",
+        hparams: dict | None = None,
+        mirror_ensemble: bool = False,
     ) -> None:
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
+        self.network = MirrorEnsemble(self.model) if mirror_ensemble else self.model
         self.category = category
         self.hparams = dict(hparams or {})
 
     @classmethod
-    def load(cls, path: str | os.PathLike, *, device: str = "cpu") -> Descriptor:
+    def load(
+        cls, path: str | os.PathLike, *, device: str = "cpu", mirror_ensemble: bool = False
+    ) -> Descriptor:
         """Reads a checkpoint written by ``ugm-train`` (plain data: ``weights_only=True``)."""
         path = Path(path)
         if not path.is_file():
@@ -43,7 +54,13 @@ class Descriptor:
         model = PointNet2(**{"frame": "unit", **(hparams.get("model") or {})})
         weights = {k.removeprefix("model."): v for k, v in ckpt["state_dict"].items()}
         model.load_state_dict(weights)
-        return cls(model, category=hparams.get("category", "?"), device=device, hparams=hparams)
+        return cls(
+            model,
+            category=hparams.get("category", "?"),
+            device=device,
+            hparams=hparams,
+            mirror_ensemble=mirror_ensemble,
+        )
 
     def shard_paths(
         self,
@@ -78,7 +95,7 @@ class Descriptor:
         points = torch.as_tensor(np.asarray(points, dtype=np.float32), device=self.device)
         if points.ndim != 2 or points.shape[-1] != 3:
             raise ValueError(f"points must be (N, 3), got {tuple(points.shape)}")
-        return self.model(points[None])[0].float().cpu().numpy()
+        return self.network(points[None])[0].float().cpu().numpy()
 
     @torch.no_grad()
     def match(self, query_features, points) -> tuple[np.ndarray, np.ndarray]:

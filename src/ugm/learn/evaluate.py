@@ -25,7 +25,7 @@ from omegaconf import DictConfig
 from ugm._atomic import write_json
 from ugm.data.pairs import PairConfig, PairDataset
 from ugm.learn.correspondence import BASELINES, GROUPS, batch_errors, ratio_interval, summarize
-from ugm.models import PointNet2
+from ugm.models import MirrorEnsemble, PointNet2
 
 log = logging.getLogger("ugm.learn")
 METHODS = ("ours", "untrained", *BASELINES)
@@ -43,9 +43,10 @@ def evaluate_correspondence(
     batch_size: int = 8,
     seed: int = 0,
     device: str | torch.device = "cpu",
+    mirror_ensemble: bool = False,
 ) -> dict[str, float]:
     """Mean and median error (cm) and accuracy within 2 / 5 cm of every method on fixed random
-    pairs.
+    pairs; ``mirror_ensemble``: ours is :class:`ugm.models.MirrorEnsemble` of ``model``.
 
     Returns:
         ``{"<method>/<kind>/mean_error_cm": ..., "<method>/<kind>/median_error_cm": ...,
@@ -63,7 +64,8 @@ def evaluate_correspondence(
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size)
     torch.manual_seed(seed)
     untrained = PointNet2(**_model_kwargs(model)).to(device).eval()
-    nets = {"ours": model.to(device).eval(), "untrained": untrained}
+    ours = MirrorEnsemble(model) if mirror_ensemble else model
+    nets = {"ours": ours.to(device).eval(), "untrained": untrained}
     found: dict[str, list] = {m: [] for m in METHODS}
     garments = []  # (Q,) per batch: each query's target garment
     generator = torch.Generator().manual_seed(seed)
@@ -262,16 +264,24 @@ def report_correspondence(
     device,
     config: dict,
     wandb_mode: str = "offline",
+    mirror_ensemble: bool = False,
 ) -> dict[str, float]:
     """Evaluates ``model`` on ``shards`` and writes what a person reads: ``metrics.json``,
     ``correspondence.png``, an ``eval_corr`` wandb run (unless ``wandb_mode`` is disabled) and
     the metrics table in the log. Shared by ``ugm-train`` and ``ugm-eval-corr``."""
     metrics = evaluate_correspondence(
-        model, shards, pairs, n_pairs=n_pairs, seed=seed, device=device
+        model,
+        shards,
+        pairs,
+        n_pairs=n_pairs,
+        seed=seed,
+        device=device,
+        mirror_ensemble=mirror_ensemble,
     )
     write_json(out_dir / "metrics.json", metrics)
+    picture_model = MirrorEnsemble(model) if mirror_ensemble else model
     correspondence_picture(
-        model, shards, out_dir / "correspondence.png", n_points=pairs.points, device=device
+        picture_model, shards, out_dir / "correspondence.png", n_points=pairs.points, device=device
     )
     if wandb_mode != "disabled":
         log_eval_run(metrics, directory=out_dir, config=config, mode=wandb_mode)
@@ -299,6 +309,7 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
         "phases": list(hparams.get("phases") or []),
         "ablation": hparams.get("ablation", "full"),
         "split": cfg.split,
+        "mirror_ensemble": bool(cfg.mirror_ensemble),
     }
     return report_correspondence(
         descriptor.model,
@@ -310,6 +321,7 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
         device=cfg.device,
         config=config,
         wandb_mode=cfg.wandb_mode,
+        mirror_ensemble=bool(cfg.mirror_ensemble),
     )
 
 

@@ -2,6 +2,7 @@
 unit-length per-point features, with its sampling and grouping operators."""
 
 from ugm.models._src.pointnet2 import (
+    MirrorEnsemble,
     PointNet2,
     centre_cloud,
     match_features,
@@ -16,6 +17,7 @@ from ugm.models._src.sampling import (
 )
 
 __all__ = [
+    "MirrorEnsemble",
     "PointNet2",
     "ball_query",
     "centre_cloud",

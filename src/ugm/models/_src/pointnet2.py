@@ -270,6 +270,30 @@ class PointNet2(nn.Module):
         return x / norm.clamp_min(1e-12)  # (B, N, feature_dim) float32
 
 
+class MirrorEnsemble(nn.Module):
+    """A network's features of a cloud beside its features of the same cloud mirrored left to
+    right (across the vertical plane through the cloud's centroid normal to the table's x axis):
+    a test-time ensemble for mirror-symmetric garments. The cosine of two such features is the
+    mean of the network's cosines on the clouds and on their mirrors, so matching, tasks and
+    metrics take it as any descriptor. Measured lower held-out error, -4 to -11%
+    (docs/benchmarks.md, issue 12); twice the inference.
+
+    Args:
+        model: the network, (B, N, 3) m -> (B, N, D) unit features.
+    """
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        """points (B, N, 3) float32, m -> (B, N, 2 D) float32 unit-length features."""
+        mirrored = points.clone()
+        mirrored[..., 0] = 2 * points[..., 0].mean(dim=-1, keepdim=True) - points[..., 0]
+        both = torch.cat([self.model(points), self.model(mirrored)], dim=-1)  # (B, N, 2D)
+        return both / 2**0.5
+
+
 def match_features(
     query_features: torch.Tensor, cloud_features: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
