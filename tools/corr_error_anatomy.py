@@ -11,7 +11,7 @@ deform and object pairs: the share of queries in each class and the share of the
 they carry. Then, for deform pairs, the queries by how far their point moved between the two
 states (table frame, cm): where the network leads geometry and where it does not.
 ``ours+mirror`` is the network matched on its features of each cloud and of the cloud mirrored
-left to right, side by side (the two similarities summed: a test-time mirror ensemble).
+left to right, side by side (``ugm.models.MirrorEnsemble``, ``ugm-eval-corr mirror_ensemble=true``).
 """
 
 import itertools
@@ -22,9 +22,10 @@ import numpy as np
 import torch
 
 from ugm.data import Shard
-from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset, mirrored_left_right
+from ugm.data.pairs import DEFORM, OBJECT, PairConfig, PairDataset
 from ugm.learn.correspondence import _gather, feature_matches, geometric_matches
 from ugm.learn.descriptor import Descriptor
+from ugm.models import MirrorEnsemble
 
 NEAR = 0.15  # template units (~4 cm on a tiny top): "the same place" in template x, y
 WRONG = 0.05  # m on the flat garment: a mistake
@@ -45,16 +46,11 @@ with torch.no_grad():
     for batch in torch.utils.data.DataLoader(dataset, batch_size=8):
         clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
         features_a, features_b = model(clouds).chunk(2)  # (B, N, D) each
-        mirrored = torch.stack([torch.from_numpy(mirrored_left_right(c.numpy())) for c in clouds])
-        mirrored_a, mirrored_b = model(mirrored).chunk(2)
+        ensemble_a, ensemble_b = MirrorEnsemble(model)(clouds).chunk(2)  # (B, N, 2D) each
         query, valid = batch["positive_a"], batch["positive_valid"]  # (B, P) each
         predicted = {
             "ours": feature_matches(features_a, features_b, query),
-            "ours+mirror": feature_matches(
-                torch.cat([features_a, mirrored_a], -1),
-                torch.cat([features_b, mirrored_b], -1),
-                query,
-            ),
+            "ours+mirror": feature_matches(ensemble_a, ensemble_b, query),
             "geometric": geometric_matches(batch["points_a"], batch["points_b"], query),
         }
         truth_flat = _gather(batch["flat_b"], batch["positive_b"])  # (B, P, 3)
