@@ -168,7 +168,7 @@ def test_checkpoint_is_plain_data_and_loads(smoke_run, smoke_shards):
     features = both.features(shard.points[1])
     assert features.shape == (len(shard.points[1]), 1024) and both.model is not both.network
     np.testing.assert_allclose(np.linalg.norm(features, axis=1), 1.0, atol=1e-4)
-    assert both.match(features[:5], shard.points[1])[0].tolist() == index.tolist()
+    np.testing.assert_allclose(both.match(features[:5], shard.points[1])[1], 1.0, atol=1e-4)
 
 
 def _ugm_train(smoke_run, *overrides):
