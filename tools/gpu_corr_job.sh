@@ -34,6 +34,10 @@
 #   NEWSTATES=1 ...   # also measures each checkpoint on new moves (self-play seed 1) of the first
 #     # 64 training garments: seen garments in unseen states
 #   YAW=1 ...         # and its error with the test pairs' second cloud turned (tools/yaw_probe.py)
+#   ENSEMBLE=1 ...    # and each checkpoint (RESUME's too) with the test-time mirror ensemble
+#     # (ugm-eval-corr mirror_ensemble=true) on the same test pairs: "<label>+mirror" rows
+#   TESTDATA=1 ...    # brings the held-out test split back under $OUT in 15 MiB parts
+#     # (testdata.aa, ...; cat them together | tar xz), so the CPU can measure on it afterwards
 #   EXTRA="trainer.profiler=simple" ...  # where a step's time goes, as <job>_profile.txt
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -128,12 +132,21 @@ train() {  # name
     imported $name $ckpt
   fi
   [ "${NEWSTATES:-0}" = 1 ] && [ -n "$ckpt" ] && newstates $name $ckpt
+  if [ "${ENSEMBLE:-0}" = 1 ] && [ -n "$ckpt" ]; then
+    measure $data $ckpt test $run/on_test_mirror mirror_ensemble=true > $OUT/${name}_mirror.log 2>&1
+    [ -n "${RESUME:-}" ] && [ ! -e $R/outputs/before_mirror/metrics.json ] && \
+      measure $data $RESUME test $R/outputs/before_mirror mirror_ensemble=true > $OUT/before_mirror.log 2>&1
+  fi
+  [ "${TESTDATA:-0}" = 1 ] && [ ! -e $OUT/testdata.aa ] && \
+    tar czf - -C $(dirname $data) $(basename $data)/test | split -b 15M - $OUT/testdata.
   [ "${YAW:-0}" = 1 ] && [ -n "$ckpt" ] && python3 tools/yaw_probe.py $ckpt \
     $data test 96 0 15 30 45 90 180 > $OUT/${name}_yaw.txt 2>&1
   { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)" \
       "$(grep -oE 'self-play: 100%[^]]*]' $OUT/$name.log | tail -1)"
     summary $OUT/${name}_metrics.json test
     [ -n "${RESUME:-}" ] && summary $R/outputs/before/metrics.json before
+    [ "${ENSEMBLE:-0}" = 1 ] && summary $run/on_test_mirror/metrics.json test+mirror
+    [ "${ENSEMBLE:-0}" = 1 ] && [ -n "${RESUME:-}" ] && summary $R/outputs/before_mirror/metrics.json before+mirror
     summary $run/on_train/metrics.json train
     [ -n "${IMPORTED:-}" ] && summary $run/on_imported/metrics.json imported
     [ "${NEWSTATES:-0}" = 1 ] && summary $run/on_newstates/metrics.json newstates
@@ -144,9 +157,9 @@ data_dir() {  # job name -> the self-play data set it trained on (its log names 
   grep -oE 'self-play data: [^ ]+' $OUT/$1.log | tail -1 | cut -d' ' -f3
 }
 
-measure() {  # self-play dir, ckpt, split, run dir: ugm-eval-corr's numbers on that data
+measure() {  # self-play dir, ckpt, split, run dir[, overrides]: ugm-eval-corr's numbers on that data
   python3 -m ugm.learn.evaluate ckpt=$2 split=$3 device=${EVAL_DEVICE:-cuda} wandb_mode=disabled \
-    selfplay_dir=$1 paths.root_dir=$R hydra.run.dir=$4
+    selfplay_dir=$1 paths.root_dir=$R hydra.run.dir=$4 "${@:5}"
 }
 
 generate() {  # the self-play data alone (job "generate"), so that a data set too large for one
