@@ -17,6 +17,7 @@ from ugm.conf import CONF_DIR
 from ugm.learn import cloud_info_nce, info_nce, weighted_info_nce
 from ugm.models import (
     MirrorEnsemble,
+    mirrored_left_right,
     PointNet2,
     ball_query,
     farthest_point_sample,
@@ -262,6 +263,20 @@ def test_mirror_ensemble_puts_the_mirrors_features_beside_the_clouds():
     swapped = torch.cat([both[..., 16:], both[..., :16]], dim=-1)
     torch.testing.assert_close(of_mirror, swapped, rtol=0, atol=1e-4)
     assert (of_mirror - both).abs().max() > 1e-3  # the mirror is another cloud to the network
+
+
+def test_mirrored_left_right_is_one_rule_for_arrays_and_tensors():
+    """x reflected about each cloud's own mean x, y and z kept; numpy and torch agree, and a
+    second mirror gives the cloud back (the pairs' augmentation and the ensemble share it)."""
+    points = _cloud(2, 50, seed=3) + torch.tensor([0.4, 0.1, 0.0])  # (2, 50, 3)
+    of_tensor = mirrored_left_right(points)
+    of_array = mirrored_left_right(points.numpy())
+    assert isinstance(of_array, np.ndarray) and of_array.dtype == np.float32
+    np.testing.assert_allclose(of_array, of_tensor.numpy(), atol=1e-6)
+    torch.testing.assert_close(of_tensor[..., 1:], points[..., 1:], rtol=0, atol=0)
+    torch.testing.assert_close(of_tensor[..., 0].mean(-1), points[..., 0].mean(-1))
+    assert (of_tensor[..., 0] - points[..., 0]).abs().max() > 0.1
+    torch.testing.assert_close(mirrored_left_right(of_tensor), points, rtol=0, atol=1e-6)
 
 
 def test_old_unit_frame_checkpoints_load(tmp_path):

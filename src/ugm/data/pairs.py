@@ -28,6 +28,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from ugm.data.shards import Shard
+from ugm.models import mirrored_left_right
 
 DEFORM, OBJECT = 0, 1
 # template units (~1 cm on a top): a place counts as seen in a cloud with a point this close to
@@ -188,13 +189,6 @@ def turned_about_vertical(points: np.ndarray, degrees: float) -> np.ndarray:
     rotation = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]], dtype=points.dtype)
     centroid = points.mean(axis=0)
     return (points - centroid) @ rotation.T + centroid
-
-
-def mirrored_left_right(points: np.ndarray) -> np.ndarray:
-    """(N, 3) points mirrored across the vertical plane through their centroid normal to x."""
-    mirrored = points.copy()
-    mirrored[:, 0] = 2.0 * points[:, 0].mean() - points[:, 0]
-    return mirrored
 
 
 def scaled_about_centroid(points: np.ndarray, factor: float | np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ from ugm.models._src.pointnet2 import (
     PointNet2,
     centre_cloud,
     match_features,
+    mirrored_left_right,
     normalize_cloud,
 )
 from ugm.models._src.sampling import (
@@ -24,6 +25,7 @@ __all__ = [
     "farthest_point_sample",
     "interpolate_features",
     "match_features",
+    "mirrored_left_right",
     "normalize_cloud",
     "three_nn",
     "triton_available",

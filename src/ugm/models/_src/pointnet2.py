@@ -21,6 +21,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -40,6 +41,23 @@ HEAD_WIDTH = 512
 DEFAULT_RADII = (0.05, 0.1, 0.2, 0.4)
 DEFAULT_CENTRES = (1024, 256, 64, 16)
 FRAMES = ("metric", "unit")
+
+
+def mirrored_left_right(points: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
+    """Points mirrored left to right: across the vertical plane through each cloud's centroid
+    normal to the table's x axis. One rule for the training pairs' augmentation
+    (``data.pairs.mirror_augment``) and :class:`MirrorEnsemble`.
+
+    Args:
+        points: (..., N, 3) float points, m, a numpy array or a torch tensor.
+
+    Returns:
+        a new array or tensor of the same shape, type and dtype, m.
+    """
+    x = points[..., 0]  # (..., N)
+    mirrored = points.copy() if isinstance(points, np.ndarray) else points.clone()
+    mirrored[..., 0] = 2 * x.mean(axis=-1, keepdims=True) - x
+    return mirrored
 
 
 def centre_cloud(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -288,8 +306,7 @@ class MirrorEnsemble(nn.Module):
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """points (B, N, 3) float32, m -> (B, N, 2 D) float32 unit-length features."""
-        mirrored = points.clone()
-        mirrored[..., 0] = 2 * points[..., 0].mean(dim=-1, keepdim=True) - points[..., 0]
+        mirrored = mirrored_left_right(points)  # (B, N, 3)
         both = torch.cat([self.model(points), self.model(mirrored)], dim=-1)  # (B, N, 2D)
         return both / 2**0.5
 
