@@ -108,6 +108,26 @@ def scene(smoke_run, tmp_path_factory):
     }
 
 
+def test_ours_policy_with_the_mirror_ensemble(scene):
+    """``mirror_ensemble=True`` gives ``ours`` the features of the cloud beside those of its
+    mirror (twice the length, unit length) and its own choice; only ``ours`` takes it."""
+    from ugm.tasks import DemoSet, make_policy
+
+    demos = DemoSet.load(scene["demo"])
+    plain = make_policy("ours", ckpt=scene["ckpt"], demos=demos)
+    mirror = make_policy("ours", ckpt=scene["ckpt"], demos=demos, mirror_ensemble=True)
+    points = scene["points"].astype(np.float32)  # (N, 3) m
+    plain_features, features = plain.cloud_features(points), mirror.cloud_features(points)
+    assert features.shape == (len(points), 2 * plain_features.shape[1])
+    np.testing.assert_allclose(np.linalg.norm(features, axis=1), 1.0, atol=1e-5)
+    query = mirror.query(0, stage := mirror.demos.demos[0].stages[0])
+    assert query.shape == (len(stage.point_names), features.shape[1])
+    indices, scores = mirror.choose(0, stage, points)
+    assert indices.shape == (len(stage.point_names),) and np.all(np.abs(scores) <= 1 + 1e-5)
+    with pytest.raises(ValueError, match=r"mirror_ensemble=true is a setting of policy=ours"):
+        make_policy("oracle", mirror_ensemble=True)
+
+
 def camera_cloud(scene, rotation_wc: np.ndarray, centre: np.ndarray, *, noise_mm: float = 0.0):
     """The scene's points in a camera frame (rotation camera -> world, camera centre in m), in
     mm, with ``noise_mm`` more noise: garment rows first (in the policy's order), then the

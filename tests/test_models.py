@@ -17,12 +17,12 @@ from ugm.conf import CONF_DIR
 from ugm.learn import cloud_info_nce, info_nce, weighted_info_nce
 from ugm.models import (
     MirrorEnsemble,
-    mirrored_left_right,
     PointNet2,
     ball_query,
     farthest_point_sample,
     interpolate_features,
     match_features,
+    mirrored_left_right,
     normalize_cloud,
     three_nn,
     triton_available,

@@ -348,6 +348,15 @@ def test_evaluation_on_the_val_split_has_its_own_run_directory(tmp_path):
             for o in ([], ["split=val"])
         ]
     assert dirs[1].name == dirs[0].name + "-val" and dirs[0].parent == dirs[1].parent
+    # so for policy=ours matched with the test-time mirror ensemble (mirror_ensemble=true)
+    with initialize_config_module(config_module="ugm.conf", version_base="1.3"):
+        plain, mirror = (
+            Path(
+                OmegaConf.select(compose("evaluate", o, return_hydra_config=True), "hydra.run.dir")
+            )
+            for o in (["policy=ours"], ["policy=ours", "mirror_ensemble=true"])
+        )
+    assert mirror.name == plain.name.replace("ours-", "ours+mirror-", 1) != plain.name
     with pytest.raises(
         ValueError, match=r"split must be one of \['train', 'val', 'test'\], got 'dev'"
     ):

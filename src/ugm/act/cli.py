@@ -26,7 +26,13 @@ def actor_from_config(cfg: DictConfig):
 
     task, name = configured.configured_task(cfg)
     demos = configured.demo_set(cfg, task, name)
-    policy = make_policy("ours", ckpt=cfg.ckpt, demos=demos, device=cfg.policy_device)
+    policy = make_policy(
+        "ours",
+        ckpt=cfg.ckpt,
+        demos=demos,
+        device=cfg.policy_device,
+        mirror_ensemble=bool(cfg.get("mirror_ensemble", False)),
+    )
     plane = OmegaConf.to_container(cfg.plane, resolve=True)
     return Actor(
         policy,

@@ -22,6 +22,7 @@ stage: null           # one stage by name (e.g. step2); null: every stage, each 
 observe_points: 10000 # points sampled from the garment for the network (as ugm-evaluate)
 seed: 0
 policy_device: auto   # torch device of the network: auto (a GPU if there is one), cpu, cuda
+mirror_ensemble: false # match on features of the cloud and of its mirror (ugm.models.MirrorEnsemble)
 out: null             # default: the run directory
 plane:                # finding the table without extrinsics (ugm.act.PlaneOptions)
   threshold: 0.004    # m: a point this close to a plane lies on it

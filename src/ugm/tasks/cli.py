@@ -33,9 +33,16 @@ def _split_tag_resolver(split="test") -> str:
     return "" if str(split) == "test" else f"-{split}"
 
 
+def _mirror_tag_resolver(mirror_ensemble=False) -> str:
+    """``${ugm_mirror_tag:${mirror_ensemble}}``: ``+mirror`` when policy=ours matches with the
+    test-time mirror ensemble, so those results get their own run (and resume) directory."""
+    return "+mirror" if str(mirror_ensemble).lower() == "true" else ""
+
+
 OmegaConf.register_new_resolver("ugm_task_id", _task_id_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_source_tag", _source_tag_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_split_tag", _split_tag_resolver, replace=True)
+OmegaConf.register_new_resolver("ugm_mirror_tag", _mirror_tag_resolver, replace=True)
 
 
 def tasks_main(argv: list[str] | None = None) -> int:

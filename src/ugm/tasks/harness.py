@@ -297,7 +297,12 @@ def _policy(cfg, task, name: str):
             raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
         demos = configured.demo_set(cfg, task, name)
     return make_policy(
-        cfg.policy, seed=cfg.seed, ckpt=cfg.get("ckpt"), demos=demos, device=cfg.policy_device
+        cfg.policy,
+        seed=cfg.seed,
+        ckpt=cfg.get("ckpt"),
+        demos=demos,
+        device=cfg.policy_device,
+        mirror_ensemble=bool(cfg.get("mirror_ensemble", False)),
     )
 
 
@@ -317,6 +322,8 @@ def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
             "ckpt": cfg.get("ckpt"),
             "demo": cfg.get("demo"),
             "ablation": cfg.get("ablation", "full"),
+            # only when on, so results from before the setting existed keep their settings
+            **({"mirror_ensemble": True} if cfg.get("mirror_ensemble", False) else {}),
             "observe_points": cfg.observe_points,
             "initial": asdict(options),
             "sim": asdict(sim_config),

@@ -74,11 +74,15 @@ class OursPolicy:
         demos: the demonstrations of the task (one or a few-shot set); each stage's query
             feature per point is the normalised mean of the demos' features at that point.
         device: torch device of the descriptor; ``"auto"``: the first GPU if there is one.
+        mirror_ensemble: match on the features of each cloud beside those of its mirror
+            (:class:`ugm.models.MirrorEnsemble`; twice the network's time).
     """
 
     name = "ours"
 
-    def __init__(self, ckpt, demos: DemoSet, *, device: str = "cpu") -> None:
+    def __init__(
+        self, ckpt, demos: DemoSet, *, device: str = "cpu", mirror_ensemble: bool = False
+    ) -> None:
         import torch
 
         from ugm.learn import Descriptor
@@ -86,7 +90,7 @@ class OursPolicy:
         if device == "auto":
             device = "cuda" if torch.cuda.is_available() else "cpu"
 
-        self.descriptor = Descriptor.load(ckpt, device=device)
+        self.descriptor = Descriptor.load(ckpt, device=device, mirror_ensemble=mirror_ensemble)
         self.demos = demos
         self._queries: dict[int, np.ndarray] = {}
         self._demo_features: dict[tuple[int, int], np.ndarray] = {}
@@ -153,13 +157,26 @@ class OursPolicy:
 
 
 def make_policy(
-    name: str, *, seed: int = 0, ckpt=None, demos: DemoSet | None = None, device: str = "cpu"
+    name: str,
+    *,
+    seed: int = 0,
+    ckpt=None,
+    demos: DemoSet | None = None,
+    device: str = "cpu",
+    mirror_ensemble: bool = False,
 ):
-    """The policy called ``name`` (one of :data:`POLICIES`).
+    """The policy called ``name`` (one of :data:`POLICIES`); ``mirror_ensemble`` is ``ours``'s
+    (:class:`OursPolicy`).
 
     Raises:
-        ValueError: an unknown name, or ``ours`` without a checkpoint or demonstrations.
+        ValueError: an unknown name, ``ours`` without a checkpoint or demonstrations, or
+            ``mirror_ensemble`` for a policy without a descriptor.
     """
+    if mirror_ensemble and name != "ours":
+        raise ValueError(
+            f"mirror_ensemble=true is a setting of policy=ours (a learned descriptor), not of "
+            f"policy={name}"
+        )
     if name == "oracle":
         return OraclePolicy()
     if name == "random":
@@ -169,5 +186,5 @@ def make_policy(
             raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
         if demos is None:
             raise ValueError("policy=ours needs demonstrations (ugm-demo records them)")
-        return OursPolicy(ckpt, demos, device=device)
+        return OursPolicy(ckpt, demos, device=device, mirror_ensemble=mirror_ensemble)
     raise ValueError(f"unknown policy {name!r}: valid are {list(POLICIES)}")
