@@ -357,6 +357,15 @@ def test_evaluation_on_the_val_split_has_its_own_run_directory(tmp_path):
             for o in (["policy=ours"], ["policy=ours", "mirror_ensemble=true"])
         )
     assert mirror.name == plain.name.replace("ours-", "ours+mirror-", 1) != plain.name
+    # and for each variant's label (ugm-report's ablation rows): `ablation` names ugm-train's
+    # config group, so the label is ablation_label; "w/o FA" makes one directory name
+    with initialize_config_module(config_module="ugm.conf", version_base="1.3"):
+        cfg = compose(
+            "evaluate", ["policy=ours", "ablation_label=w/o FA"], return_hydra_config=True
+        )
+    labelled = Path(OmegaConf.select(cfg, "hydra.run.dir"))
+    assert cfg.ablation_label == "w/o FA" and labelled.parent == plain.parent
+    assert labelled.name == plain.name.replace("-full-", "-wo_FA-", 1) != plain.name
     with pytest.raises(
         ValueError, match=r"split must be one of \['train', 'val', 'test'\], got 'dev'"
     ):

@@ -22,7 +22,8 @@ seed: 0
 split: test           # garments evaluated on: test (results) or val (choosing settings first)
 ckpt: null            # policy=ours: a checkpoint written by ugm-train
 demo: null            # policy=ours: a demo file; default: ugm-demo's path for the task
-ablation: full        # a label for the report (which model variant the checkpoint is)
+ablation_label: full  # policy=ours: which variant the checkpoint is, for ugm-report's ablation table
+                      # ("w/o FA", "w/o CD", ...; not `ablation`, the name of ugm-train's config group)
 mirror_ensemble: false # policy=ours: match on features of each cloud and of its mirror (ugm.models.MirrorEnsemble)
 policy_device: ${sim.device}
 observe_points: 10000 # points per top-down observation
@@ -32,6 +33,6 @@ logger:
   mode: offline       # wandb mode; never needs a login (disabled: no wandb run)
 hydra:
   run:
-    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}${ugm_mirror_tag:${mirror_ensemble}}-${init}-${ablation}-seed${seed}${ugm_split_tag:${split}}
+    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}${ugm_mirror_tag:${mirror_ensemble}}-${init}-${ugm_label_tag:${ablation_label}}-seed${seed}${ugm_split_tag:${split}}
   job:
     chdir: false

@@ -35,7 +35,7 @@ DENSE_QUERIES = 64  # dense cross-object queries per pair
 
 @torch.no_grad()
 def evaluate_correspondence(
-    model: PointNet2,
+    model: PointNet2 | MirrorEnsemble,
     shards: list,
     pairs: PairConfig,
     *,
@@ -43,10 +43,10 @@ def evaluate_correspondence(
     batch_size: int = 8,
     seed: int = 0,
     device: str | torch.device = "cpu",
-    mirror_ensemble: bool = False,
 ) -> dict[str, float]:
     """Mean and median error (cm) and accuracy within 2 / 5 cm of every method on fixed random
-    pairs; ``mirror_ensemble``: ours is :class:`ugm.models.MirrorEnsemble` of ``model``.
+    pairs; ours is ``model``, the network or a :class:`ugm.models.MirrorEnsemble` of it
+    (``Descriptor.network``), untrained a fresh network of the same layout.
 
     Returns:
         ``{"<method>/<kind>/mean_error_cm": ..., "<method>/<kind>/median_error_cm": ...,
@@ -64,8 +64,7 @@ def evaluate_correspondence(
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size)
     torch.manual_seed(seed)
     untrained = PointNet2(**_model_kwargs(model)).to(device).eval()
-    ours = MirrorEnsemble(model) if mirror_ensemble else model
-    nets = {"ours": ours.to(device).eval(), "untrained": untrained}
+    nets = {"ours": model.to(device).eval(), "untrained": untrained}
     found: dict[str, list] = {m: [] for m in METHODS}
     garments = []  # (Q,) per batch: each query's target garment
     generator = torch.Generator().manual_seed(seed)
@@ -100,7 +99,10 @@ def evaluate_correspondence(
     return metrics
 
 
-def _model_kwargs(model: PointNet2) -> dict:
+def _model_kwargs(model: PointNet2 | MirrorEnsemble) -> dict:
+    """The layout of ``model``'s network (a mirror ensemble's: its network's)."""
+    if isinstance(model, MirrorEnsemble):
+        model = model.model
     return {
         "centres": model.centres,
         "radii": model.radii,
@@ -139,7 +141,7 @@ def metrics_table(metrics: dict[str, float]) -> str:
 
 @torch.no_grad()
 def correspondence_picture(
-    model: PointNet2,
+    model: PointNet2 | MirrorEnsemble,
     shards: list,
     path: str | os.PathLike,
     *,
@@ -254,7 +256,7 @@ def log_eval_run(
 
 
 def report_correspondence(
-    model: PointNet2,
+    model: PointNet2 | MirrorEnsemble,
     shards: list,
     pairs: PairConfig,
     out_dir: Path,
@@ -264,9 +266,8 @@ def report_correspondence(
     device,
     config: dict,
     wandb_mode: str = "offline",
-    mirror_ensemble: bool = False,
 ) -> dict[str, float]:
-    """Evaluates ``model`` on ``shards`` and writes what a person reads: ``metrics.json``,
+    """Evaluates ``model`` (as :func:`evaluate_correspondence`) on ``shards`` and writes what a person reads: ``metrics.json``,
     ``correspondence.png``, an ``eval_corr`` wandb run (unless ``wandb_mode`` is disabled) and
     the metrics table in the log. Shared by ``ugm-train`` and ``ugm-eval-corr``."""
     metrics = evaluate_correspondence(
@@ -276,12 +277,10 @@ def report_correspondence(
         n_pairs=n_pairs,
         seed=seed,
         device=device,
-        mirror_ensemble=mirror_ensemble,
     )
     write_json(out_dir / "metrics.json", metrics)
-    picture_model = MirrorEnsemble(model) if mirror_ensemble else model
     correspondence_picture(
-        picture_model, shards, out_dir / "correspondence.png", n_points=pairs.points, device=device
+        model, shards, out_dir / "correspondence.png", n_points=pairs.points, device=device
     )
     if wandb_mode != "disabled":
         log_eval_run(metrics, directory=out_dir, config=config, mode=wandb_mode)
@@ -300,7 +299,9 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
     from ugm.data import Shard
     from ugm.learn.descriptor import Descriptor
 
-    descriptor = Descriptor.load(cfg.ckpt, device=cfg.device)  # FileNotFoundError names it
+    descriptor = Descriptor.load(  # FileNotFoundError names it
+        cfg.ckpt, device=cfg.device, mirror_ensemble=bool(cfg.mirror_ensemble)
+    )
     hparams = descriptor.hparams
     paths = descriptor.shard_paths(cfg.split, cfg.selfplay_dir)  # FileNotFoundError names it
     config = {
@@ -312,7 +313,7 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
         "mirror_ensemble": bool(cfg.mirror_ensemble),
     }
     return report_correspondence(
-        descriptor.model,
+        descriptor.network,
         [Shard.load(path) for path in paths],
         PairConfig.from_dict(hparams.get("pairs") or {}),
         out_dir,
@@ -321,7 +322,6 @@ def run_eval(cfg: DictConfig, out_dir: Path) -> dict:
         device=cfg.device,
         config=config,
         wandb_mode=cfg.wandb_mode,
-        mirror_ensemble=bool(cfg.mirror_ensemble),
     )
 
 

@@ -39,10 +39,17 @@ def _mirror_tag_resolver(mirror_ensemble=False) -> str:
     return "+mirror" if str(mirror_ensemble).lower() == "true" else ""
 
 
+def _label_tag_resolver(label="full") -> str:
+    """``${ugm_label_tag:${ablation_label}}``: the label as one directory name (``w/o FA`` ->
+    ``wo_FA``), so that each variant's results get their own run (and resume) directory."""
+    return str(label).replace("/", "").replace(" ", "_")
+
+
 OmegaConf.register_new_resolver("ugm_task_id", _task_id_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_source_tag", _source_tag_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_split_tag", _split_tag_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_mirror_tag", _mirror_tag_resolver, replace=True)
+OmegaConf.register_new_resolver("ugm_label_tag", _label_tag_resolver, replace=True)
 
 
 def tasks_main(argv: list[str] | None = None) -> int:

@@ -276,7 +276,7 @@ def _log_wandb(cfg, summary: dict, records: list[dict], run_dir: Path) -> None:
             "init": cfg.init,
             "episodes": summary["episodes"],
             "ckpt": cfg.get("ckpt"),
-            "ablation": cfg.get("ablation", "full"),
+            "ablation": cfg.get("ablation_label", "full"),
             "task_id": summary["task"],
             "seed": cfg.seed,
             "resolution": str(cfg.category.resolution),
@@ -321,7 +321,7 @@ def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
             "seed": cfg.seed,
             "ckpt": cfg.get("ckpt"),
             "demo": cfg.get("demo"),
-            "ablation": cfg.get("ablation", "full"),
+            "ablation": cfg.get("ablation_label", "full"),
             # only when on, so results from before the setting existed keep their settings
             **({"mirror_ensemble": True} if cfg.get("mirror_ensemble", False) else {}),
             "observe_points": cfg.observe_points,
