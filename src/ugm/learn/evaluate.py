@@ -267,9 +267,10 @@ def report_correspondence(
     config: dict,
     wandb_mode: str = "offline",
 ) -> dict[str, float]:
-    """Evaluates ``model`` (as :func:`evaluate_correspondence`) on ``shards`` and writes what a person reads: ``metrics.json``,
-    ``correspondence.png``, an ``eval_corr`` wandb run (unless ``wandb_mode`` is disabled) and
-    the metrics table in the log. Shared by ``ugm-train`` and ``ugm-eval-corr``."""
+    """Evaluates ``model`` (as :func:`evaluate_correspondence`) on ``shards`` and writes what a
+    person reads: ``metrics.json``, ``correspondence.png``, an ``eval_corr`` wandb run (unless
+    ``wandb_mode`` is disabled) and the metrics table in the log. Shared by ``ugm-train`` and
+    ``ugm-eval-corr``."""
     metrics = evaluate_correspondence(
         model,
         shards,
