@@ -172,7 +172,8 @@ def _task_result(run: Run) -> _TaskResult:
         task=config["task"],
         strategy=strategy,
         category=config["category"],
-        policy=config["policy"],
+        # the test-time mirror ensemble is a policy of its own in the tables
+        policy=config["policy"] + ("+mirror" if config.get("mirror_ensemble") is True else ""),
         init=config["init"],
         ablation=config["ablation"],
         success=_fraction(summary, "success_rate"),

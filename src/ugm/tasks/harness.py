@@ -277,6 +277,7 @@ def _log_wandb(cfg, summary: dict, records: list[dict], run_dir: Path) -> None:
             "episodes": summary["episodes"],
             "ckpt": cfg.get("ckpt"),
             "ablation": cfg.get("ablation_label", "full"),
+            "mirror_ensemble": bool(cfg.get("mirror_ensemble", False)),
             "task_id": summary["task"],
             "seed": cfg.seed,
             "resolution": str(cfg.category.resolution),
