@@ -95,6 +95,12 @@ RUNS = {
         "history": [],
         "summary": {"success_rate": 0.5, "success_ci_low": 0.3, "success_ci_high": 0.7},
     },
+    "fold_5shot_wo_fa": {  # ugm-evaluate policy=ours shots=5 ablation_label="w/o FA"
+        "job_type": "evaluate",
+        "config": {**_task("fold", "FLAT", "tops", "ours", ablation="w/o FA"), "shots": 5},
+        "history": [],
+        "summary": {"success_rate": 0.75, "success_ci_low": 0.4, "success_ci_high": 0.9},
+    },
     "corr_full": _corr("tops", "full", ("ours", "untrained", "geometric")),
     "adapt_fold": {  # ugm-adapt: the task's points before (w/o FA) and after (FA)
         "job_type": "eval_adapt",
@@ -253,16 +259,18 @@ def test_tables_hold_the_logged_numbers(runs):
     header, rows = _table(tables["fold"])
     assert header[1:4] == ["FLAT tops", "FLAT dress", "FLAT trousers"]
     # the ablation run is not a 'fold' row; the mirror ensemble's is, apart from ours
-    assert set(rows) == {"random (two_step)", "ours", "ours+mirror"}
+    assert list(rows) == ["random (two_step)", "ours", "ours+mirror"]  # ours and its variants last
     assert rows["random (two_step)"][4] == "10% (5-20)"  # FLING dress
     assert rows["ours"] == ["84% (70-90)", "–", "–", "–", "–", "–"]
     assert rows["ours+mirror"] == ["50% (30-70)", "–", "–", "–", "–", "–"]
 
     header, rows = _table(tables["ablation"])
     assert header == ["Method", "fold FLAT tops", "fold FLAT dress", "fold FLAT trousers"]
-    assert rows == {
+    assert rows == {  # each variant of ours (5 demos, the mirror ensemble) has rows of its own
         "ours w/o CD": ["30% (20-40)", "–", "–"],
         "ours (full)": ["84% (70-90)", "–", "–"],
+        "ours+5shot w/o FA": ["75% (40-90)", "–", "–"],
+        "ours+mirror (full)": ["50% (30-70)", "–", "–"],
     }
 
     header, rows = _table(tables["correspondence"], label_columns=2)
@@ -294,7 +302,7 @@ def test_tables_hold_the_logged_numbers(runs):
     }
     assert "Source: 1 `ugm-adapt` runs" in tables["adaptation"]
 
-    read = "Read 10 runs: 6 task evaluations, 1 adaptation evaluations and 2 correspondence"
+    read = "Read 11 runs: 7 task evaluations, 1 adaptation evaluations and 2 correspondence"
     assert read in tables["runs"]
     crashed = runs["crashed"].run_id
     assert f"{crashed}" in tables["runs"] and "summary has no 'success_rate'" in tables["runs"]
@@ -329,7 +337,7 @@ def test_cli_writes_the_report(runs_dir, tmp_path, capsys):
     out = tmp_path / "report" / "tables.md"
     assert main(["--runs", str(runs_dir), "--out", str(out)]) == 0
     text = out.read_text()
-    assert text.startswith("# ugm results") and "From 10 offline wandb runs" in text
+    assert text.startswith("# ugm results") and "From 11 offline wandb runs" in text
     assert "## unfold: success rate (%)" in text and "## Correspondence quality" in text
     assert "## Few-shot adaptation: task points on held-out garments" in text
 

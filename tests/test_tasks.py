@@ -366,6 +366,20 @@ def test_evaluation_on_the_val_split_has_its_own_run_directory(tmp_path):
     labelled = Path(OmegaConf.select(cfg, "hydra.run.dir"))
     assert cfg.ablation_label == "w/o FA" and labelled.parent == plain.parent
     assert labelled.name == plain.name.replace("-full-", "-wo_FA-", 1) != plain.name
+    # and for ours's default demo file of more than one demo (shots=5); demo=PATH names its own
+    with initialize_config_module(config_module="ugm.conf", version_base="1.3"):
+        five, given, oracle = (
+            Path(
+                OmegaConf.select(compose("evaluate", o, return_hydra_config=True), "hydra.run.dir")
+            )
+            for o in (
+                ["policy=ours", "shots=5"],
+                ["policy=ours", "shots=5", "demo=five.npz"],
+                ["policy=oracle", "shots=5"],
+            )
+        )
+    assert five.name == plain.name.replace("ours-", "ours+5shot-", 1)
+    assert given.name == plain.name and oracle.name == dirs[0].name
     with pytest.raises(
         ValueError, match=r"split must be one of \['train', 'val', 'test'\], got 'dev'"
     ):

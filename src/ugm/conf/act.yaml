@@ -18,6 +18,7 @@ camera: null          # extrinsics JSON {"camera_to_world": 4x4 (z up, m), "tabl
 strategy: null        # fold strategy (task=fold)
 ckpt: ???             # a checkpoint written by ugm-train (of this category)
 demo: null            # a ugm-demo file; default: ugm-demo's path for the task (recorded if missing)
+shots: 1              # demo=null: that many demos in the default file (<= 5)
 stage: null           # one stage by name (e.g. step2); null: every stage, each on this cloud
 observe_points: 10000 # points sampled from the garment for the network (as ugm-evaluate)
 seed: 0

@@ -21,7 +21,8 @@ worlds: 16            # episodes simulated together, one simulator world each
 seed: 0
 split: test           # garments evaluated on: test (results) or val (choosing settings first)
 ckpt: null            # policy=ours: a checkpoint written by ugm-train
-demo: null            # policy=ours: a demo file; default: ugm-demo's path for the task
+demo: null            # policy=ours: a demo file; default: ugm-demo's path for the task and `shots`
+shots: 1              # policy=ours, demo=null: that many demos (<= 5; recorded as ugm-demo does if missing)
 ablation_label: full  # policy=ours: which variant the checkpoint is, for ugm-report's ablation table
                       # ("w/o FA", "w/o CD", ...; not `ablation`, the name of ugm-train's config group)
 mirror_ensemble: false # policy=ours: match on features of each cloud and of its mirror (ugm.models.MirrorEnsemble)
@@ -33,6 +34,6 @@ logger:
   mode: offline       # wandb mode; never needs a login (disabled: no wandb run)
 hydra:
   run:
-    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}${ugm_mirror_tag:${mirror_ensemble}}-${init}-${ugm_label_tag:${ablation_label}}-seed${seed}${ugm_split_tag:${split}}
+    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}${ugm_ours_tag:${policy},${mirror_ensemble},${shots},${demo}}-${init}-${ugm_label_tag:${ablation_label}}-seed${seed}${ugm_split_tag:${split}}
   job:
     chdir: false

@@ -136,7 +136,7 @@ def build_tables(runs: list[Run]) -> dict[str, str]:
     ablation_settings = {_setting(r) for r in task_results if r.ablation != "full"}
     if ablation_settings:
         tables["ablation"] = _ablation_table(
-            [r for r in task_results if r.policy == "ours" and _setting(r) in ablation_settings]
+            [r for r in task_results if _is_ours(r.policy) and _setting(r) in ablation_settings]
         )
     if corr_results:
         tables["correspondence"] = _correspondence_table(corr_results)
@@ -147,6 +147,23 @@ def build_tables(runs: list[Run]) -> dict[str, str]:
         tables["adaptation"] = _adaptation_table(adapt_results)
     tables["runs"] = _runs_section(runs, task_results, corr_results, adapt_results, skipped)
     return tables
+
+
+def _is_ours(policy_label: str) -> bool:
+    """Whether a row's policy is ours or one of its variants (``ours+mirror``, ``ours+5shot``)."""
+    return policy_label.split("+")[0] == "ours"
+
+
+def _policy_label(config: dict) -> str:
+    """The policy's row: ours with the test-time mirror ensemble or with more than one demo of
+    the default file is a policy of its own (as its run directory, ``ugm_ours_tag``)."""
+    label = config["policy"]
+    if config.get("mirror_ensemble") is True:
+        label += "+mirror"
+    shots = config.get("shots")
+    if isinstance(shots, int) and shots > 1:
+        label += f"+{shots}shot"
+    return label
 
 
 def _task_result(run: Run) -> _TaskResult:
@@ -172,8 +189,7 @@ def _task_result(run: Run) -> _TaskResult:
         task=config["task"],
         strategy=strategy,
         category=config["category"],
-        # the test-time mirror ensemble is a policy of its own in the tables
-        policy=config["policy"] + ("+mirror" if config.get("mirror_ensemble") is True else ""),
+        policy=_policy_label(config),
         init=config["init"],
         ablation=config["ablation"],
         success=_fraction(summary, "success_rate"),
@@ -230,7 +246,7 @@ def _metric(summary: dict[str, Any], key: str, metric: str) -> float:
 def _task_table(task: str, results: list[_TaskResult]) -> str:
     inits = _ordered({r.init for r in results} | set(TASK_INITS.get(task, ())), INIT_ORDER)
     categories = _categories(results)
-    rows = sorted({(r.policy, r.strategy) for r in results}, key=lambda p: (p[0] == "ours", p))
+    rows = sorted({(r.policy, r.strategy) for r in results}, key=lambda p: (_is_ours(p[0]), p))
     cells = _group(results, lambda r: ((r.policy, r.strategy), (r.init, r.category)))
     notes = _Notes()
     body = []
@@ -258,16 +274,23 @@ def _task_table(task: str, results: list[_TaskResult]) -> str:
 def _ablation_table(results: list[_TaskResult]) -> str:
     settings = _ordered({_setting(r) for r in results}, (), key=_setting_sort_key)
     categories = _categories(results)
-    rows = _ordered({r.ablation for r in results}, (), last=ABLATION_ORDER)
-    cells = _group(results, lambda r: (r.ablation, (_setting(r), r.category)))
+    # a row per variant of ours (its policy label) and ablation: "ours w/o CD", "ours+5shot (full)"
+    rows = [
+        (policy, ablation)
+        for policy in sorted({r.policy for r in results}, key=lambda p: (p != "ours", p))
+        for ablation in _ordered(
+            {r.ablation for r in results if r.policy == policy}, (), last=ABLATION_ORDER
+        )
+    ]
+    cells = _group(results, lambda r: (r.policy, r.ablation, (_setting(r), r.category)))
     notes = _Notes()
     body = []
-    for ablation in rows:
-        label = "ours (full)" if ablation == "full" else f"ours {ablation}"
+    for policy, ablation in rows:
+        label = f"{policy} (full)" if ablation == "full" else f"{policy} {ablation}"
         row = [label]
         for setting in settings:
             for category in categories:
-                found = cells.get((ablation, (setting, category)))
+                found = cells.get((policy, ablation, (setting, category)))
                 where = f"{label}, {_setting_label(setting)} {category}"
                 row.append(_success_cell(found, where, notes))
         body.append(row)

@@ -33,10 +33,16 @@ def _split_tag_resolver(split="test") -> str:
     return "" if str(split) == "test" else f"-{split}"
 
 
-def _mirror_tag_resolver(mirror_ensemble=False) -> str:
-    """``${ugm_mirror_tag:${mirror_ensemble}}``: ``+mirror`` when policy=ours matches with the
-    test-time mirror ensemble, so those results get their own run (and resume) directory."""
-    return "+mirror" if str(mirror_ensemble).lower() == "true" else ""
+def _ours_tag_resolver(policy="oracle", mirror_ensemble=False, shots=1, demo=None) -> str:
+    """``${ugm_ours_tag:${policy},${mirror_ensemble},${shots},${demo}}``: for policy=ours,
+    ``+mirror`` with the test-time mirror ensemble and ``+<n>shot`` for the default demo file of
+    ``n`` > 1 demos, so those results get their own run (and resume) directory."""
+    if str(policy) != "ours":
+        return ""
+    tag = "+mirror" if str(mirror_ensemble).lower() == "true" else ""
+    if demo in (None, "None", "null") and int(shots) != 1:
+        tag += f"+{int(shots)}shot"
+    return tag
 
 
 def _label_tag_resolver(label="full") -> str:
@@ -48,7 +54,7 @@ def _label_tag_resolver(label="full") -> str:
 OmegaConf.register_new_resolver("ugm_task_id", _task_id_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_source_tag", _source_tag_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_split_tag", _split_tag_resolver, replace=True)
-OmegaConf.register_new_resolver("ugm_mirror_tag", _mirror_tag_resolver, replace=True)
+OmegaConf.register_new_resolver("ugm_ours_tag", _ours_tag_resolver, replace=True)
 OmegaConf.register_new_resolver("ugm_label_tag", _label_tag_resolver, replace=True)
 
 

@@ -278,6 +278,7 @@ def _log_wandb(cfg, summary: dict, records: list[dict], run_dir: Path) -> None:
             "ckpt": cfg.get("ckpt"),
             "ablation": cfg.get("ablation_label", "full"),
             "mirror_ensemble": bool(cfg.get("mirror_ensemble", False)),
+            "shots": _default_demo_shots(cfg),
             "task_id": summary["task"],
             "seed": cfg.seed,
             "resolution": str(cfg.category.resolution),
@@ -296,7 +297,7 @@ def _policy(cfg, task, name: str):
     if cfg.policy == "ours":
         if cfg.get("ckpt") is None:
             raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
-        demos = configured.demo_set(cfg, task, name)
+        demos = configured.demo_set(cfg, task, name, shots=int(cfg.get("shots", 1)))
     return make_policy(
         cfg.policy,
         seed=cfg.seed,
@@ -311,6 +312,7 @@ def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
     """What the results depend on: a rerun with other values must not append to them."""
     from dataclasses import asdict
 
+    shots = _default_demo_shots(cfg)
     return _json_safe(
         {
             "task": name,
@@ -325,11 +327,20 @@ def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
             "ablation": cfg.get("ablation_label", "full"),
             # only when on, so results from before the setting existed keep their settings
             **({"mirror_ensemble": True} if cfg.get("mirror_ensemble", False) else {}),
+            **({"shots": shots} if shots not in (None, 1) else {}),
             "observe_points": cfg.observe_points,
             "initial": asdict(options),
             "sim": asdict(sim_config),
         }
     )
+
+
+def _default_demo_shots(cfg) -> int | None:
+    """The demos policy=ours takes from the default file (``shots``); None with ``demo=PATH``
+    (its own count) or another policy."""
+    if cfg.policy != "ours" or cfg.get("demo"):
+        return None
+    return int(cfg.get("shots", 1))
 
 
 def _garment_settings(cfg) -> dict:
