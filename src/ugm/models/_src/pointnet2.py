@@ -293,8 +293,9 @@ class MirrorEnsemble(nn.Module):
     right (across the vertical plane through the cloud's centroid normal to the table's x axis):
     a test-time ensemble for mirror-symmetric garments. The cosine of two such features is the
     mean of the network's cosines on the clouds and on their mirrors, so matching, tasks and
-    metrics take it as any descriptor. Measured lower held-out error, -4 to -11%
-    (docs/benchmarks.md, issue 12); twice the inference.
+    metrics take it as any descriptor. Measured (docs/benchmarks.md, issue 12): -2 to -11% on
+    held-out deformation pairs, but +6% on the skeleton places across garments and fewer folds
+    done by ``policy=ours`` on one lease's checkpoint; off by default. Twice the inference.
 
     Args:
         model: the network, (B, N, 3) m -> (B, N, D) unit features.
