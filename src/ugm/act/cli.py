@@ -25,7 +25,7 @@ def actor_from_config(cfg: DictConfig):
     from ugm.tasks import configured, make_policy
 
     task, name = configured.configured_task(cfg)
-    demos = configured.demo_set(cfg, task, name, shots=int(cfg.get("shots", 1)))
+    demos = configured.demo_set(cfg, task, name)
     policy = make_policy(
         "ours",
         ckpt=cfg.ckpt,

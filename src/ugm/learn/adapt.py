@@ -136,7 +136,7 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
     # FileNotFoundError names the missing shards or the setting to give
     shard_paths = trained.shard_paths(cfg.split, cfg.eval_data, option="eval_data")
     task, name = configured.configured_task(cfg)
-    demos = configured.demo_set(cfg, task, name, shots=int(cfg.shots))
+    demos = configured.demo_set(cfg, task, name)
     demo_file = str(cfg.demo or configured.demo_path(cfg, name, int(cfg.shots)))
     _warn_if_constant(trained, demos.demos[0].stages[0].points, cfg.ckpt)
     settings = OmegaConf.to_container(cfg.fa, resolve=True)

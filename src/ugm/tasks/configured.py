@@ -100,12 +100,14 @@ def record_demo_set(
     )
 
 
-def demo_set(cfg: DictConfig, task, name: str, *, shots: int = 1) -> DemoSet:
-    """The demonstrations at ``cfg.demo``, or else at the default path for ``shots`` demos,
-    recorded there first (as ``ugm-demo`` does) if missing; checked against the task."""
+def demo_set(cfg: DictConfig, task, name: str) -> DemoSet:
+    """The demonstrations at ``cfg.demo``, or else at the default path for ``cfg.shots`` demos
+    (1 where the config has none), recorded there first (as ``ugm-demo`` does) if missing;
+    checked against the task."""
     if cfg.get("demo"):
         demos = DemoSet.load(cfg.demo)
     else:
+        shots = int(cfg.get("shots", 1))
         path = demo_path(cfg, name, shots)
         if not path.is_file():
             log.info("no demonstration at %s: recording %d (as ugm-demo does)", path, shots)

@@ -297,7 +297,7 @@ def _policy(cfg, task, name: str):
     if cfg.policy == "ours":
         if cfg.get("ckpt") is None:
             raise ValueError("policy=ours needs ckpt=PATH, a checkpoint written by ugm-train")
-        demos = configured.demo_set(cfg, task, name, shots=int(cfg.get("shots", 1)))
+        demos = configured.demo_set(cfg, task, name)
     return make_policy(
         cfg.policy,
         seed=cfg.seed,
