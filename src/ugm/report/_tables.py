@@ -21,6 +21,7 @@ from typing import Any
 
 from ugm.garments import CATEGORIES
 from ugm.report._run import Run
+from ugm.tasks import ours_variant_tag
 
 EMPTY = "–"
 TASK_ORDER = ("unfold", "fold", "hang")
@@ -156,14 +157,12 @@ def _is_ours(policy_label: str) -> bool:
 
 def _policy_label(config: dict) -> str:
     """The policy's row: ours with the test-time mirror ensemble or with more than one demo of
-    the default file is a policy of its own (as its run directory, ``ugm_ours_tag``)."""
-    label = config["policy"]
-    if config.get("mirror_ensemble") is True:
-        label += "+mirror"
+    the default file is a policy of its own (as its run directory, ``ours_variant_tag``)."""
     shots = config.get("shots")
-    if isinstance(shots, int) and shots > 1:
-        label += f"+{shots}shot"
-    return label
+    return config["policy"] + ours_variant_tag(
+        mirror_ensemble=config.get("mirror_ensemble") is True,
+        shots=shots if isinstance(shots, int) else None,
+    )
 
 
 def _task_result(run: Run) -> _TaskResult:

@@ -11,7 +11,14 @@ from ugm.tasks.demos import Demo, DemoSet, DemoStage, record_demos
 from ugm.tasks.fold import FoldStep, FoldStrategy
 from ugm.tasks.harness import evaluate, wilson_interval
 from ugm.tasks.initial import INIT_KINDS, InitialOptions, make_initial_states
-from ugm.tasks.policies import POLICIES, OraclePolicy, OursPolicy, RandomPolicy, make_policy
+from ugm.tasks.policies import (
+    POLICIES,
+    OraclePolicy,
+    OursPolicy,
+    RandomPolicy,
+    make_policy,
+    ours_variant_tag,
+)
 from ugm.tasks.registry import (
     GROUP,
     DuplicateTaskError,
@@ -50,6 +57,7 @@ __all__ = [
     "load_task",
     "make_initial_states",
     "make_policy",
+    "ours_variant_tag",
     "record_demos",
     "task_id",
     "wilson_interval",

@@ -36,13 +36,16 @@ def _split_tag_resolver(split="test") -> str:
 def _ours_tag_resolver(policy="oracle", mirror_ensemble=False, shots=1, demo=None) -> str:
     """``${ugm_ours_tag:${policy},${mirror_ensemble},${shots},${demo}}``: for policy=ours,
     ``+mirror`` with the test-time mirror ensemble and ``+<n>shot`` for the default demo file of
-    ``n`` > 1 demos, so those results get their own run (and resume) directory."""
+    ``n`` > 1 demos (``ours_variant_tag``), so those results get their own run (and resume)
+    directory."""
     if str(policy) != "ours":
         return ""
-    tag = "+mirror" if str(mirror_ensemble).lower() == "true" else ""
-    if demo in (None, "None", "null") and int(shots) != 1:
-        tag += f"+{int(shots)}shot"
-    return tag
+    from ugm.tasks.policies import ours_variant_tag
+
+    return ours_variant_tag(
+        mirror_ensemble=str(mirror_ensemble).lower() == "true",
+        shots=int(shots) if demo in (None, "None", "null") else None,
+    )
 
 
 def _label_tag_resolver(label="full") -> str:

@@ -23,9 +23,27 @@ if TYPE_CHECKING:
     from ugm.sim import Observation
     from ugm.tasks.demos import DemoSet
 
-__all__ = ["POLICIES", "OraclePolicy", "OursPolicy", "RandomPolicy", "make_policy"]
+__all__ = [
+    "POLICIES",
+    "OraclePolicy",
+    "OursPolicy",
+    "RandomPolicy",
+    "make_policy",
+    "ours_variant_tag",
+]
 
 POLICIES = ("ours", "oracle", "random")
+
+
+def ours_variant_tag(*, mirror_ensemble: bool, shots: int | None) -> str:
+    """The suffix that names a variant of ``ours`` as a policy of its own, in its run
+    directory and its ``ugm-report`` row: ``+mirror`` with the test-time mirror ensemble,
+    ``+<n>shot`` for the default demo file of ``n`` > 1 demos (``shots``; None: a demo file
+    of its own)."""
+    tag = "+mirror" if mirror_ensemble else ""
+    if shots is not None and shots > 1:
+        tag += f"+{shots}shot"
+    return tag
 
 
 class OraclePolicy:
