@@ -384,3 +384,46 @@ def test_evaluation_on_the_val_split_has_its_own_run_directory(tmp_path):
         ValueError, match=r"split must be one of \['train', 'val', 'test'\], got 'dev'"
     ):
         evaluate(compose_cfg("evaluate", "split=dev", f"paths.root_dir={tmp_path}"), tmp_path)
+
+
+def test_ablation_label_comes_from_the_checkpoint_and_must_agree_with_it(tmp_path):
+    """ugm-report's ablation rows: a checkpoint trained w/o CD is never filed as 'full'."""
+    import torch
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    from ugm.tasks import ablation_label
+
+    def ckpt(name, **hparams):
+        path = tmp_path / f"{name}.ckpt"
+        torch.save({"hyper_parameters": hparams, "state_dict": {}}, path)
+        return str(path)
+
+    full, wo_cd = ckpt("full", ablation="full"), ckpt("wo_cd", ablation="w/o CD")
+    adapted = ckpt("adapted", ablation="full", adapted={"task": "fold.left-right"})
+    assert ablation_label(policy="ours", ckpt=wo_cd, label=None) == "w/o CD"
+    assert ablation_label(policy="ours", ckpt=full, label=None) == "full"
+    assert ablation_label(policy="ours", ckpt=full, label="w/o FA") == "w/o FA"
+    assert ablation_label(policy="ours", ckpt=adapted, label=None) == "full"
+    assert ablation_label(policy="oracle", ckpt=None, label=None) == "full"
+    with pytest.raises(ValueError, match=r"'full' does not fit checkpoint .*wo_cd\.ckpt.*'w/o CD'"):
+        ablation_label(policy="ours", ckpt=wo_cd, label="full")
+    with pytest.raises(ValueError, match=r"'w/o FA' does not fit .*adapted by ugm-adapt"):
+        ablation_label(policy="ours", ckpt=adapted, label="w/o FA")
+    with pytest.raises(
+        ValueError, match=r"'w/o CD' does not fit .*may be labelled 'full' or 'w/o FA'"
+    ):
+        ablation_label(policy="ours", ckpt=full, label="w/o CD")
+    with pytest.raises(ValueError, match=r"ablation_label='w/o CD' with policy='oracle'"):
+        ablation_label(policy="oracle", ckpt=None, label="w/o CD")
+    with pytest.raises(FileNotFoundError, match=r"missing\.ckpt"):
+        ablation_label(policy="ours", ckpt=str(tmp_path / "missing.ckpt"), label=None)
+    # the run directory carries it unasked
+    with initialize_config_module(config_module="ugm.conf", version_base="1.3"):
+        name = Path(
+            OmegaConf.select(
+                compose("evaluate", ["policy=ours", f"ckpt={wo_cd}"], return_hydra_config=True),
+                "hydra.run.dir",
+            )
+        ).name
+    assert "-wo_CD-seed" in name

@@ -257,6 +257,8 @@ def test_ours_policy_follows_the_demo(root, smoke_run):
     assert 0.0 <= m["iou"] <= 1.0 and m["keypoint_distance"] >= 0.0
     evaluation = json.loads((run_dir / "evaluation.json").read_text())
     assert evaluation["policy"] == "ours" and evaluation["ckpt"] == ckpt
+    # filed under the checkpoint's own ablation (an all-phase smoke run), unasked
+    assert summary["ablation"] == evaluation["ablation"] == "full"
 
 
 @pytest.fixture(scope="module")

@@ -23,8 +23,10 @@ split: test           # garments evaluated on: test (results) or val (choosing s
 ckpt: null            # policy=ours: a checkpoint written by ugm-train
 demo: null            # policy=ours: a demo file; default: ugm-demo's path for the task and `shots`
 shots: 1              # policy=ours, demo=null: that many demos (<= 5; recorded as ugm-demo does if missing)
-ablation_label: full  # policy=ours: which variant the checkpoint is, for ugm-report's ablation table
-                      # ("w/o FA", "w/o CD", ...; not `ablation`, the name of ugm-train's config group)
+ablation_label: null  # policy=ours: which variant the results are, for ugm-report's ablation table;
+                      # null: the checkpoint's ("full", "w/o CD", ... as ugm-train made it); "w/o FA":
+                      # an all-phase checkpoint not adapted by ugm-adapt (not `ablation`, the name of
+                      # ugm-train's config group)
 mirror_ensemble: false # policy=ours: match on features of each cloud and of its mirror (ugm.models.MirrorEnsemble)
 policy_device: ${sim.device}
 observe_points: 10000 # points per top-down observation
@@ -34,6 +36,6 @@ logger:
   mode: offline       # wandb mode; never needs a login (disabled: no wandb run)
 hydra:
   run:
-    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}${ugm_ours_tag:${policy},${mirror_ensemble},${shots},${demo}}-${init}-${ugm_label_tag:${ablation_label}}-seed${seed}${ugm_split_tag:${split}}
+    dir: ${paths.output_dir}/evaluate/${ugm_task_id:${task.name},${strategy}}/${category.name}-${category.resolution}${ugm_source_tag:${data.garments.source},${data.garments.source_split}}/${policy}${ugm_ours_tag:${policy},${mirror_ensemble},${shots},${demo}}-${init}-${ugm_label_tag:${policy},${ckpt},${ablation_label}}-seed${seed}${ugm_split_tag:${split}}
   job:
     chdir: false

@@ -43,12 +43,7 @@ class Descriptor:
         cls, path: str | os.PathLike, *, device: str = "cpu", mirror_ensemble: bool = False
     ) -> Descriptor:
         """Reads a checkpoint written by ``ugm-train`` (plain data: ``weights_only=True``)."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-        if "hyper_parameters" not in ckpt or "state_dict" not in ckpt:
-            raise ValueError(f"{str(path)!r} is not a ugm-train checkpoint")
+        ckpt = _read_checkpoint(path)
         hparams = ckpt["hyper_parameters"]
         # checkpoints written before the metric frame name no frame: they were trained in "unit"
         model = PointNet2(**{"frame": "unit", **(hparams.get("model") or {})})
@@ -105,3 +100,20 @@ class Descriptor:
         query = torch.as_tensor(np.asarray(query_features, dtype=np.float32), device=self.device)
         index, score = match_features(query, target)
         return index.cpu().numpy().astype(np.int64), score.float().cpu().numpy()
+
+
+def checkpoint_hparams(path: str | os.PathLike) -> dict:
+    """The hyper-parameters of a ``ugm-train`` (or ``ugm-adapt``) checkpoint: its data,
+    pairs, phases and ``ablation`` ("full", "w/o CD", ...), and ``adapted`` for an adapted one."""
+    return dict(_read_checkpoint(path)["hyper_parameters"])
+
+
+def _read_checkpoint(path: str | os.PathLike) -> dict:
+    """A checkpoint's plain data (``weights_only=True``); FileNotFoundError or ValueError name it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    if "hyper_parameters" not in ckpt or "state_dict" not in ckpt:
+        raise ValueError(f"{str(path)!r} is not a ugm-train checkpoint")
+    return ckpt

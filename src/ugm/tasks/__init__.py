@@ -16,6 +16,7 @@ from ugm.tasks.policies import (
     OraclePolicy,
     OursPolicy,
     RandomPolicy,
+    ablation_label,
     make_policy,
     ours_variant_tag,
 )
@@ -51,6 +52,7 @@ __all__ = [
     "Stage",
     "Task",
     "TaskEntry",
+    "ablation_label",
     "evaluate",
     "flat_xy",
     "installed_tasks",

@@ -48,9 +48,18 @@ def _ours_tag_resolver(policy="oracle", mirror_ensemble=False, shots=1, demo=Non
     )
 
 
-def _label_tag_resolver(label="full") -> str:
-    """``${ugm_label_tag:${ablation_label}}``: the label as one directory name (``w/o FA`` ->
-    ``wo_FA``), so that each variant's results get their own run (and resume) directory."""
+def _label_tag_resolver(policy="oracle", ckpt=None, label=None) -> str:
+    """``${ugm_label_tag:${policy},${ckpt},${ablation_label}}``: the evaluation's ablation
+    (``ablation_label``: given, or the checkpoint's) as one directory name (``w/o FA`` ->
+    ``wo_FA``), so that each variant's results get their own run (and resume) directory. A
+    label that does not fit (or a checkpoint that cannot be read) is left to ``evaluate``, whose
+    error names it: here it only names the directory."""
+    from ugm.tasks.policies import ablation_label
+
+    try:
+        label = ablation_label(policy=str(policy), ckpt=ckpt, label=label)
+    except (ValueError, OSError):
+        label = label or "full"
     return str(label).replace("/", "").replace(" ", "_")
 
 

@@ -23,7 +23,7 @@ from ugm._stats import wilson_interval
 from ugm.tasks import configured
 from ugm.tasks._io import write_json
 from ugm.tasks.initial import InitialOptions, garment_key, make_initial_states
-from ugm.tasks.policies import POLICIES, make_policy
+from ugm.tasks.policies import POLICIES, ablation_label, make_policy
 from ugm.tasks.task import Episodes, Outcome
 
 __all__ = ["evaluate", "read_episodes", "wilson_interval"]
@@ -80,6 +80,9 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
         raise ValueError(f"task {name!r} starts from init {list(task.init_kinds)}, not {init!r}")
     if cfg.policy not in POLICIES:
         raise ValueError(f"unknown policy {cfg.policy!r}: valid are {list(POLICIES)}")
+    ablation = ablation_label(
+        policy=cfg.policy, ckpt=cfg.get("ckpt"), label=cfg.get("ablation_label")
+    )
     n_episodes, worlds = int(cfg.episodes), int(cfg.worlds)
     if n_episodes < 1 or worlds < 1:
         raise ValueError(f"episodes and worlds must be >= 1, got {n_episodes} and {worlds}")
@@ -91,7 +94,7 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
     if split not in SPLITS:
         raise ValueError(f"split must be one of {list(SPLITS)}, got {split!r}")
     garments = configured.garments(cfg, split)
-    settings = _settings(cfg, name, sim_config, options)
+    settings = _settings(cfg, name, sim_config, options, ablation)
 
     run_dir.mkdir(parents=True, exist_ok=True)
     _check_settings(run_dir / SETTINGS_FILE, settings)
@@ -135,7 +138,7 @@ def evaluate(cfg: DictConfig, run_dir: str | os.PathLike, *, progress: bool = Tr
             f.flush()
             os.fsync(f.fileno())
     bar.close()
-    summary = _summarise(cfg, task, name, done, n_episodes)
+    summary = _summarise(cfg, task, name, done, n_episodes, ablation)
     _report(cfg, task, summary, done, n_episodes, run_dir)
     return summary
 
@@ -195,7 +198,7 @@ def _record(episode: int, episodes: Episodes, w: int, outcome: Outcome) -> dict:
     }
 
 
-def _summarise(cfg, task, name: str, done: dict[int, dict], n_episodes: int) -> dict:
+def _summarise(cfg, task, name: str, done: dict[int, dict], n_episodes: int, ablation: str) -> dict:
     records = [done[e] for e in range(n_episodes) if e in done]
     n = len(records)
     wins = sum(r["success"] for r in records)
@@ -207,6 +210,7 @@ def _summarise(cfg, task, name: str, done: dict[int, dict], n_episodes: int) -> 
         "category": cfg.category.name,
         "policy": cfg.policy,
         "init": cfg.init,
+        "ablation": ablation,
         "episodes": n,
         "failed_episodes": sum(r["failed"] for r in records),
         "success_rate": wins / n if n else float("nan"),
@@ -226,7 +230,7 @@ def _report(cfg, task, summary: dict, done: dict, n_episodes: int, run_dir: Path
     table = Table(title=f"ugm-evaluate  {run_dir}", show_header=False)
     table.add_column("what")
     table.add_column("value")
-    for key in ("task", "category", "policy", "init", "episodes", "failed_episodes"):
+    for key in ("task", "category", "policy", "init", "ablation", "episodes", "failed_episodes"):
         table.add_row(key, str(summary[key]))
     table.add_row(
         "success rate [95% CI]",
@@ -276,7 +280,7 @@ def _log_wandb(cfg, summary: dict, records: list[dict], run_dir: Path) -> None:
             "init": cfg.init,
             "episodes": summary["episodes"],
             "ckpt": cfg.get("ckpt"),
-            "ablation": cfg.get("ablation_label", "full"),
+            "ablation": summary["ablation"],
             "mirror_ensemble": bool(cfg.get("mirror_ensemble", False)),
             "shots": _default_demo_shots(cfg),
             "task_id": summary["task"],
@@ -308,7 +312,7 @@ def _policy(cfg, task, name: str):
     )
 
 
-def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
+def _settings(cfg, name: str, sim_config, options: InitialOptions, ablation: str) -> dict:
     """What the results depend on: a rerun with other values must not append to them."""
     from dataclasses import asdict
 
@@ -324,7 +328,7 @@ def _settings(cfg, name: str, sim_config, options: InitialOptions) -> dict:
             "seed": cfg.seed,
             "ckpt": cfg.get("ckpt"),
             "demo": cfg.get("demo"),
-            "ablation": cfg.get("ablation_label", "full"),
+            "ablation": ablation,
             # only when on, so results from before the setting existed keep their settings
             **({"mirror_ensemble": True} if cfg.get("mirror_ensemble", False) else {}),
             **({"shots": shots} if shots not in (None, 1) else {}),

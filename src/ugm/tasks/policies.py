@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import hashlib
+import os
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,6 +29,7 @@ __all__ = [
     "OraclePolicy",
     "OursPolicy",
     "RandomPolicy",
+    "ablation_label",
     "make_policy",
     "ours_variant_tag",
 ]
@@ -44,6 +46,41 @@ def ours_variant_tag(*, mirror_ensemble: bool, shots: int | None) -> str:
     if shots is not None and shots > 1:
         tag += f"+{shots}shot"
     return tag
+
+
+def ablation_label(*, policy: str, ckpt: str | os.PathLike | None, label: str | None) -> str:
+    """The ablation an evaluation's results belong to (``ugm-report``'s ablation rows).
+
+    For ``policy=ours`` the checkpoint says how it was trained (its ``ablation``: "full",
+    "w/o CD", ...); ``label`` None takes that. A given label must agree with it: "w/o FA" marks
+    an all-phase checkpoint that ``ugm-adapt`` did not adapt, any other label must be the
+    checkpoint's own. Other policies are not ablated: "full" (ValueError for any other label).
+    ``policy=ours`` without a checkpoint gets ``label`` or "full" (the policy itself says it
+    needs one).
+    """
+    if policy != "ours":
+        if label not in (None, "full"):
+            raise ValueError(
+                f"ablation_label={label!r} with policy={policy!r}: ablations are variants "
+                "of policy=ours (leave ablation_label unset)"
+            )
+        return "full"
+    if ckpt is None:
+        return label or "full"
+    from ugm.learn.descriptor import checkpoint_hparams
+
+    hparams = checkpoint_hparams(ckpt)  # FileNotFoundError / ValueError name it
+    trained = str(hparams.get("ablation", "full"))
+    allowed = [trained] + (["w/o FA"] if trained == "full" and "adapted" not in hparams else [])
+    if label is None:
+        return trained
+    if label not in allowed:
+        how = "adapted by ugm-adapt" if "adapted" in hparams else f"trained {trained!r}"
+        raise ValueError(
+            f"ablation_label={label!r} does not fit checkpoint {str(ckpt)!r} ({how}): "
+            f"it may be labelled {' or '.join(map(repr, allowed))}, or left unset ({trained!r})"
+        )
+    return label
 
 
 class OraclePolicy:
