@@ -217,3 +217,62 @@ def test_ugm_adapt_end_to_end(smoke_run, adapted, tmp_path):
     again = conf.compose("adapt", [*cmd[3:6], f"ckpt={adapted[3]}", "task=fold"])
     with pytest.raises(ValueError, match=f"already adapted.*{out['ckpt']}"):
         run_adapt(again, tmp_path / "again")
+
+
+def _cd_loss(descriptor, pairs) -> float:
+    """The CD term (all negatives) of ``descriptor`` on the fixed self-play ``pairs``."""
+    from types import SimpleNamespace
+
+    from ugm.learn.phases import CrossDeformation
+
+    batch = torch.utils.data.default_collate([pairs[i] for i in range(len(pairs))])
+    learner = SimpleNamespace(hparams=descriptor.hparams, temperature=0.1)
+    with torch.no_grad():
+        clouds = torch.cat([batch["points_a"], batch["points_b"]])
+        features_a, features_b = descriptor.model(clouds).chunk(2)
+        term = CrossDeformation(negatives="all").loss(learner, batch, features_a, features_b)
+    return float(term)
+
+
+def test_rehearsal_keeps_the_trained_correspondence_while_fa_fits_the_demos(
+    adapted, smoke_run, smoke_shards, tmp_path
+):
+    """With ``rehearsal.weight`` the FA fit also takes the checkpoint's CD and CO terms on its
+    own self-play training pairs, one beside each demo pair. The same demos, seed and steps as
+    the ``adapted`` fixture: the demo points still come together, and the CD term on other
+    pairs of the training states (the smoke network knows nothing beyond them) ends lower than
+    FA alone leaves it (measured: trained 5.36, FA alone 5.49, with rehearsal 5.12)."""
+    from ugm.data.pairs import PairConfig, PairDataset
+    from ugm.learn.adapt import rehearsal_for
+
+    trained, fa_alone, phase, _ = adapted
+    ckpt = smoke_run[3]["ckpt"]
+    settings = {"weight": 1.0, "negatives": "all", "data": None}
+    phases, pairs = rehearsal_for(trained, settings, points=512, length=16, seed=0)
+    assert [p.name for p in phases] == ["cd", "co"] and {p.weight for p in phases} == {1.0}
+    assert pairs.kinds == ("deform", "object") and pairs.config.train_points == 512
+    torch.manual_seed(0)
+    out = tmp_path / "model.ckpt"
+    record = {"task": "fold.test", "lr": 3e-5, "weight_decay": 0.0, "from": ckpt}
+    adapt(trained, phase, out, adapted=record, steps=8, batch_size=2, rehearsal=(phases, pairs))
+    rehearsed = Descriptor.load(out)
+    logged = (tmp_path / "csv" / "version_0" / "metrics.csv").read_text().splitlines()[0]
+    assert {"train/loss_fa", "train/loss_cd", "train/loss_co"} <= set(logged.split(","))
+
+    config = PairConfig.from_dict({**trained.hparams["pairs"], "points": 512})
+    other_pairs = PairDataset(smoke_shards.load("train"), config, length=16, kinds=("deform",),
+                              seed=1, fixed=True)  # fmt: skip
+    cd = {name: _cd_loss(d, other_pairs) for name, d in
+          [("trained", trained), ("fa", fa_alone), ("rehearsed", rehearsed)]}  # fmt: skip
+    assert cd["rehearsed"] < cd["fa"] - 0.1, cd
+    loss_before, _ = _fa_terms(trained, phase)
+    loss_after, _ = _fa_terms(rehearsed, phase)
+    assert loss_after < 0.9 * loss_before
+
+    with pytest.raises(ValueError, match=r"rehearsal\.weight must be a number >= 0"):
+        rehearsal_for(trained, {**settings, "weight": -1}, points=None, length=4, seed=0)
+    assert rehearsal_for(trained, {**settings, "weight": 0}, points=None, length=4, seed=0) is None
+    empty = tmp_path / "empty"
+    (empty / "train").mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match=r"rehearsal\.data"):
+        rehearsal_for(trained, {**settings, "data": str(empty)}, points=None, length=4, seed=0)

@@ -30,6 +30,12 @@ fa:                   # the FA phase (ugm.learn.phases.FewShotAdaptation) and it
   max_demo_error: 0.05    # m: a demonstrated point this far from its true place (hidden) is left out
   points: null        # points per cloud in a pair; null: the smallest demo cloud's size
   freeze_batchnorm: true  # BatchNorm in eval mode: running statistics stay the trained ones
+rehearsal:            # CD and CO on self-play training pairs beside the demo pairs, one for each,
+                      # so that FA keeps the correspondence where the demos do not look (each
+                      # step then costs two forward passes; docs/benchmarks.md, issue 12)
+  weight: 5.0         # each term's weight beside FA's 1 (0: off, FA alone as in the paper)
+  negatives: all      # as conf/phase's cd/co: sampled or all
+  data: null          # self-play directory whose train split is rehearsed; null: the checkpoint's
 eval_data: null       # self-play directory of the held-out garments; null: the checkpoint's
 split: test
 wandb_mode: offline   # the eval_adapt run for ugm-report; disabled: none

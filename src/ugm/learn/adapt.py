@@ -4,8 +4,11 @@
     ugm-adapt ckpt=... task=unfold category=tops demo=PATH       # a set from ugm-demo shots=5
 
 The task's demonstrations (``demo=PATH``, or the default 5-shot set, recorded in the simulator
-if missing) drive a short Lightning fit of the checkpoint with the FA phase alone
-(``ugm.learn.phases.FewShotAdaptation``: BatchNorm frozen, a small learning rate). The run
+if missing) drive a short Lightning fit of the checkpoint with the FA phase
+(``ugm.learn.phases.FewShotAdaptation``: BatchNorm frozen, a small learning rate) and, with
+``rehearsal.weight`` (5 by default), the checkpoint's own CD and CO terms on as many self-play
+training pairs beside the demo pairs: FA alone moved the held-out task points away from their
+places on every checkpoint measured (docs/benchmarks.md, issue 12). The run
 directory gets the adapted checkpoint ``model.ckpt`` (for ``Descriptor.load`` and
 ``ugm-evaluate policy=ours ckpt=...``; its hyper-parameters are the trained ones plus
 ``adapted``: task, demo file, settings, source checkpoint), ``metrics.json`` (the task's points
@@ -28,7 +31,7 @@ from ugm.learn.learner import CorrespondenceLearner
 
 log = logging.getLogger("ugm.adapt")
 
-__all__ = ["AdaptedLearner", "adapt", "run_adapt"]
+__all__ = ["AdaptedLearner", "adapt", "rehearsal_for", "run_adapt"]
 
 METHODS = ("before", "after")
 
@@ -41,11 +44,35 @@ class AdaptedLearner(CorrespondenceLearner):
     def __init__(self, *, adapted: dict, **trained) -> None:
         super().__init__(**trained)
 
+    def training_step(self, batch: dict, batch_idx: int):
+        """``batch["fa"]``: demo pairs (the FA term); ``batch["rehearsal"]``, where rehearsal
+        is on: as many self-play pairs (the CD and CO terms), each part its own forward."""
+        terms = self.phase_terms(batch["fa"])
+        if "rehearsal" in batch:
+            terms |= self.phase_terms(batch["rehearsal"])
+        return self.weighted_loss(terms)
+
     def configure_optimizers(self):
         adapted = self.hparams.adapted
         return torch.optim.Adam(
             self.parameters(), lr=adapted["lr"], weight_decay=adapted["weight_decay"]
         )
+
+
+class _DemoAndSelfPlayPairs(torch.utils.data.Dataset):
+    """Item i: ``{"fa": demo pair i}``, with ``"rehearsal"``: self-play pair i beside it."""
+
+    def __init__(self, demo_pairs, rehearsal_pairs=None) -> None:
+        self.demo_pairs, self.rehearsal_pairs = demo_pairs, rehearsal_pairs
+
+    def __len__(self) -> int:
+        return len(self.demo_pairs)
+
+    def __getitem__(self, i: int) -> dict:
+        item = {"fa": self.demo_pairs[i]}
+        if self.rehearsal_pairs is not None:
+            item["rehearsal"] = self.rehearsal_pairs[i]
+        return item
 
 
 def adapt(
@@ -56,6 +83,7 @@ def adapt(
     adapted: dict,
     steps: int,
     batch_size: int,
+    rehearsal: tuple[list, torch.utils.data.Dataset] | None = None,
     accelerator: str = "cpu",
     log_every_n_steps: int = 10,
 ) -> Path:
@@ -67,6 +95,10 @@ def adapt(
         phase: a ``FewShotAdaptation`` holding the demonstrations.
         adapted: what to record in the checkpoint's ``adapted`` hyper-parameter; needs ``lr``
             and ``weight_decay``.
+        rehearsal: ``(phases, pairs)``: training phases (CD, CO) whose terms join FA's on as
+            many self-play pairs a batch as demo pairs (``pairs``: a ``PairDataset`` of at
+            least ``steps * batch_size`` items), so that what training learnt is kept where
+            the demos do not look; None: FA alone.
     """
     import lightning as L
 
@@ -74,13 +106,15 @@ def adapt(
         raise ValueError(f"fa: need steps >= 1 and batch_size >= 1, got {steps}, {batch_size}")
     learner = AdaptedLearner(adapted=adapted, **descriptor.hparams)
     learner.model.load_state_dict(descriptor.model.state_dict())
-    loader = torch.utils.data.DataLoader(phase.pairs(length=steps * batch_size), batch_size)
+    rehearsal_phases, rehearsal_pairs = rehearsal or ([], None)
+    pairs = _DemoAndSelfPlayPairs(phase.pairs(length=steps * batch_size), rehearsal_pairs)
+    loader = torch.utils.data.DataLoader(pairs, batch_size)
     trainer = L.Trainer(
         max_steps=steps,
         accelerator=accelerator,
         devices=1,
         precision="32",
-        callbacks=[phase],
+        callbacks=[phase, *rehearsal_phases],
         logger=[L.pytorch.loggers.CSVLogger(out.parent, name="csv")],
         default_root_dir=out.parent,
         limit_val_batches=0,
@@ -93,6 +127,48 @@ def adapt(
     trainer.save_checkpoint(tmp)
     os.replace(tmp, out)
     return out
+
+
+def rehearsal_for(
+    trained, settings: dict, *, points: int | None, length: int, seed: int
+) -> tuple[list, object] | None:
+    """``adapt``'s rehearsal from ``conf/adapt.yaml``'s ``rehearsal`` settings (``weight``,
+    ``negatives``, ``data``): the CD and CO phases ``trained`` was trained with, each at
+    ``weight``, and ``length`` fresh training pairs of the self-play training split in
+    ``data`` (None: the checkpoint's own), ``points`` points a cloud (None: as trained), drawn
+    with the checkpoint's pair settings. None when ``weight`` is 0 (FA alone, as the paper)."""
+    from ugm.data import Shard
+    from ugm.data.pairs import PairConfig, PairDataset
+    from ugm.learn.phases import PHASES
+
+    weight = settings["weight"]
+    if not isinstance(weight, (int, float)) or weight < 0:
+        raise ValueError(f"rehearsal.weight must be a number >= 0, got {weight!r}")
+    if weight == 0:
+        return None
+    trained_phases = trained.hparams.get("phases") or ["cd", "co"]
+    names = [name for name in ("cd", "co") if name in trained_phases]
+    if not names:
+        raise ValueError(
+            f"rehearsal.weight={weight}: the checkpoint was trained without CD and CO "
+            f"(phases {trained_phases}), so there is nothing to rehearse; set rehearsal.weight=0"
+        )
+    phases = [PHASES[name](weight=weight, negatives=settings["negatives"]) for name in names]
+    try:  # names the missing shards and rehearsal.data
+        paths = trained.shard_paths("train", settings["data"], option="rehearsal.data")
+    except FileNotFoundError as missing:
+        raise FileNotFoundError(f"rehearsal: {missing}, or rehearsal.weight=0") from None
+    pair_settings = dict(trained.hparams.get("pairs") or {})
+    if points is not None:
+        pair_settings["train_points"] = points
+    pairs = PairDataset(
+        [Shard.load(path) for path in paths],
+        PairConfig.from_dict(pair_settings),
+        length=length,
+        kinds=tuple(phase.pair_kind for phase in phases),
+        seed=seed,
+    )
+    return phases, pairs
 
 
 def _warn_if_constant(descriptor, points, ckpt) -> None:
@@ -143,6 +219,14 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
     steps, batch_size = settings.pop("steps"), settings.pop("batch_size")
     lr, weight_decay = settings.pop("lr"), settings.pop("weight_decay")
     phase = FewShotAdaptation(demos=demos, seed=cfg.seed, **settings)
+    rehearsal_settings = OmegaConf.to_container(cfg.rehearsal, resolve=True)
+    rehearsal = rehearsal_for(
+        trained,
+        rehearsal_settings,
+        points=settings["points"],
+        length=steps * batch_size,
+        seed=cfg.seed,
+    )
     adapted = {
         "task": name,
         "category": category,
@@ -155,6 +239,7 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
         "weight_decay": weight_decay,
         "seed": cfg.seed,
         **settings,
+        "rehearsal": rehearsal_settings,
     }
     log.info("adapting %s to %s with %d demos (%s)", cfg.ckpt, name, len(demos.demos), demo_file)
     model_path = adapt(
@@ -164,6 +249,7 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
         adapted=adapted,
         steps=steps,
         batch_size=batch_size,
+        rehearsal=rehearsal,
         accelerator="gpu" if device.startswith("cuda") else "cpu",
     )
     policies = {

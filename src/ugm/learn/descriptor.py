@@ -77,7 +77,10 @@ class Descriptor:
             paths = [data_dir / split / name for name in names]
             missing = [str(p) for p in paths if not p.is_file()]
             if missing:
-                raise FileNotFoundError(f"{len(missing)} {split} shard(s) missing: {missing[:3]}")
+                raise FileNotFoundError(
+                    f"{len(missing)} {split} shard(s) the checkpoint names are missing: "
+                    f"{missing[:3]} (set {option}=<self-play dir>)"
+                )
         if not paths:
             raise FileNotFoundError(
                 f"no {split} shards at {data_dir / split} (set {option}=<self-play dir>)"

@@ -96,18 +96,28 @@ class CorrespondenceLearner(L.LightningModule):
         clouds = torch.cat([batch["points_a"], batch["points_b"]])  # (2B, N, 3)
         return self.model(clouds).chunk(2)  # 2 x (B, N, D)
 
-    def training_step(self, batch: dict, batch_idx: int):
+    def phase_terms(self, batch: dict) -> dict[str, torch.Tensor]:
+        """Each active phase's loss term on ``batch`` (phases with nothing in it left out)."""
         features_a, features_b = self._features(batch)
-        total, terms = None, {}
+        terms = {}
         for phase in self.phases():
             if not phase.active(self.global_step, self.trainer.max_steps):
                 continue
             term = phase.loss(self, batch, features_a, features_b)
             if term is not None:
                 terms[phase.name] = term
-                total = phase.weight * term if total is None else total + phase.weight * term
-        if total is None:
-            return None  # nothing in this batch for the active phases: skip the step
+        return terms
+
+    def training_step(self, batch: dict, batch_idx: int):
+        return self.weighted_loss(self.phase_terms(batch))
+
+    def weighted_loss(self, terms: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        """The phases' weighted sum of ``terms`` (logged with each term), or None for no term:
+        nothing in the batch for the active phases, and the step is skipped."""
+        if not terms:
+            return None
+        weights = {phase.name: phase.weight for phase in self.phases()}
+        total = sum(weights[name] * term for name, term in terms.items())
         for name, term in terms.items():
             self.log(f"train/loss_{name}", term)
         self.log("train/loss", total, prog_bar=True)
