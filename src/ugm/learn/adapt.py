@@ -131,7 +131,7 @@ def adapt(
 
 def rehearsal_for(
     trained, settings: dict, *, points: int | None, length: int, seed: int
-) -> tuple[list, object] | None:
+) -> tuple[list, torch.utils.data.Dataset] | None:
     """``adapt``'s rehearsal from ``conf/adapt.yaml``'s ``rehearsal`` settings (``weight``,
     ``negatives``, ``data``): the CD and CO phases ``trained`` was trained with, each at
     ``weight``, and ``length`` fresh training pairs of the self-play training split in
