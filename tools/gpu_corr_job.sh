@@ -38,6 +38,8 @@
 #     # (ugm-eval-corr mirror_ensemble=true) on the same test pairs: "<label>+mirror" rows
 #   TESTDATA=1 ...    # brings the held-out test split back under $OUT in 15 MiB parts
 #     # (testdata.aa, ...; cat them together | tar xz), so the CPU can measure on it afterwards
+#   TRAINDATA=N ...   # and the first N training garments' shards (traindata.aa, ...; the same),
+#     # e.g. for ugm-adapt rehearsal.data= on the CPU (30 tops x 7 states: 51 MB, 4 parts)
 #   EXTRA="trainer.profiler=simple" ...  # where a step's time goes, as <job>_profile.txt
 #   IMPORTED=.gpu_inputs/imported bash tools/gpu_corr_job.sh dense
 #     # also measures every checkpoint on the imported garments in that directory (ugm-import
@@ -139,6 +141,11 @@ train() {  # name
   fi
   [ "${TESTDATA:-0}" = 1 ] && [ ! -e $OUT/testdata.aa ] && \
     tar czf - -C $(dirname $data) $(basename $data)/test | split -b 15M - $OUT/testdata.
+  if [ "${TRAINDATA:-0}" -gt 0 ] && [ ! -e $OUT/traindata.aa ]; then
+    set_name=$(basename $data)
+    ls $data/train | head -n $TRAINDATA | sed "s|^|$set_name/train/|" \
+      | tar czf - -C $(dirname $data) -T - | split -b 15M - $OUT/traindata.
+  fi
   [ "${YAW:-0}" = 1 ] && [ -n "$ckpt" ] && python3 tools/yaw_probe.py $ckpt \
     $data test 96 0 15 30 45 90 180 > $OUT/${name}_yaw.txt 2>&1
   { echo "$name: rc=$rc $((t1-t0)) s $(grep -oE '[0-9.]+it/s' $OUT/$name.log | tail -1)" \
