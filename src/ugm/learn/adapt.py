@@ -211,14 +211,10 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
         )
     # FileNotFoundError names the missing shards or the setting to give
     shard_paths = trained.shard_paths(cfg.split, cfg.eval_data, option="eval_data")
-    task, name = configured.configured_task(cfg)
-    demos = configured.demo_set(cfg, task, name)
-    demo_file = str(cfg.demo or configured.demo_path(cfg, name, int(cfg.shots)))
-    _warn_if_constant(trained, demos.demos[0].stages[0].points, cfg.ckpt)
     settings = OmegaConf.to_container(cfg.fa, resolve=True)
     steps, batch_size = settings.pop("steps"), settings.pop("batch_size")
     lr, weight_decay = settings.pop("lr"), settings.pop("weight_decay")
-    phase = FewShotAdaptation(demos=demos, seed=cfg.seed, **settings)
+    # before the demos (which may be recorded in the simulator first): missing data fails now
     rehearsal_settings = OmegaConf.to_container(cfg.rehearsal, resolve=True)
     rehearsal = rehearsal_for(
         trained,
@@ -227,6 +223,11 @@ def run_adapt(cfg: DictConfig, run_dir: Path, *, progress: bool = True) -> dict[
         length=steps * batch_size,
         seed=cfg.seed,
     )
+    task, name = configured.configured_task(cfg)
+    demos = configured.demo_set(cfg, task, name)
+    demo_file = str(cfg.demo or configured.demo_path(cfg, name, int(cfg.shots)))
+    _warn_if_constant(trained, demos.demos[0].stages[0].points, cfg.ckpt)
+    phase = FewShotAdaptation(demos=demos, seed=cfg.seed, **settings)
     adapted = {
         "task": name,
         "category": category,
